@@ -1,0 +1,30 @@
+# The two commands of the README: `make demo` and `make test`. Both install what they need first.
+VENV := .venv
+ROVI := $(VENV)/bin/rovi
+PYTEST := $(VENV)/bin/pytest
+
+.PHONY: deps demo test firmware sim generate install clean
+
+deps:
+	./tools/install-deps.sh
+
+demo: deps
+	$(ROVI) link --port emulator demo
+
+generate: deps
+	$(VENV)/bin/python protocol/generate.py
+
+test: deps
+	$(MAKE) -C firmware all
+	$(MAKE) -C firmware/sim
+	$(PYTEST) -q
+
+install: deps
+	install -D -m 0644 systemd/rovi.service /etc/systemd/system/rovi.service
+	install -D -m 0644 systemd/99-rovi.rules /etc/udev/rules.d/99-rovi.rules
+	[ -f /etc/rovi/rovi.yaml ] || install -D -m 0644 examples/turbopi.yaml /etc/rovi/rovi.yaml
+
+clean:
+	rm -rf $(VENV) build *.egg-info
+	-$(MAKE) -C firmware clean
+	-$(MAKE) -C firmware/sim clean

@@ -1,0 +1,5 @@
+import sys
+
+from rovi.cli import main
+
+sys.exit(main())

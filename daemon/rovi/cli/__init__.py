@@ -1,0 +1,51 @@
+"""The ``rovi`` command line: one sub-module per sub-command, each with ``register(subparsers)``.
+
+Exit codes: 0 success, 2 usage or config error, 1 runtime failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+
+from rovi import __version__
+from rovi.errors import ConfigError, RoviError
+
+COMMANDS = ("run", "check", "detect", "link", "emulate", "sim", "bench", "qr")
+
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="rovi", description="camera robot daemon and tools")
+    parser.add_argument("--version", action="version", version=f"rovi {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMANDS:
+        # Each sub-command module is imported only to register its arguments; heavy imports
+        # (OpenCV, serial) stay inside the command functions so `rovi --help` is fast.
+        if importlib.util.find_spec(f"rovi.cli.{name}") is None:
+            continue
+        importlib.import_module(f"rovi.cli.{name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        for line in exc.problems:
+            print(line, file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return EXIT_OK
+    except RoviError as exc:
+        print(f"rovi {args.command}: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

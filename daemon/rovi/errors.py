@@ -1,0 +1,52 @@
+"""The exception hierarchy shared by every room of rovi.
+
+Each class also inherits the builtin a caller would naturally catch (gpiozero style), so
+``except TimeoutError`` works on a link timeout and ``except ValueError`` on a bad config.
+"""
+
+
+class RoviError(Exception):
+    """Base of every error rovi raises on purpose."""
+
+
+class ConfigError(RoviError, ValueError):
+    """A config or thresholds file is invalid. ``problems`` holds every ``file:line: key: message``."""
+
+    def __init__(self, problems):
+        if isinstance(problems, str):
+            problems = [problems]
+        self.problems = list(problems)
+        super().__init__("\n".join(self.problems))
+
+
+class LinkError(RoviError, ConnectionError):
+    """The link to the MCU failed or refused to work."""
+
+
+class LinkTimeout(LinkError, TimeoutError):
+    """The MCU did not answer in time (handshake, ack or ping)."""
+
+
+class SchemaMismatch(LinkError, ValueError):
+    """Host and firmware were built from different protocol specs."""
+
+
+class FirmwareShutdown(LinkError, RuntimeError):
+    """The firmware is latched in its shutdown state and refuses actuation."""
+
+    def __init__(self, reason_code: int, reason_text: str):
+        self.reason_code = reason_code
+        self.reason_text = reason_text
+        super().__init__(f"firmware shutdown: {reason_text} (reason {reason_code})")
+
+
+class LinkClosed(LinkError, EOFError):
+    """The port went away (unplugged, emulator exited)."""
+
+
+class VisionError(RoviError, ValueError):
+    """An image or detector input could not be processed."""
+
+
+class CaptureError(RoviError, OSError):
+    """A camera source could not be opened or stopped delivering frames."""

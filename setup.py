@@ -1,0 +1,30 @@
+"""Copies the top-level data folders into the package at build time.
+
+People edit thresholds/ and examples/ at the top level; an installed rovi (``pip install .``)
+must still find them, so build_py ships copies as package data under rovi/data/.
+"""
+
+import shutil
+from pathlib import Path
+
+from setuptools import setup
+from setuptools.command.build_py import build_py
+
+ROOT = Path(__file__).resolve().parent
+SHIPPED = {  # source glob (top level) -> destination inside the package
+    "thresholds/*.yaml": "rovi/data/thresholds",
+    "examples/*.yaml": "rovi/data/examples",
+}
+
+
+class BuildWithData(build_py):
+    def run(self):
+        super().run()
+        for pattern, dest in SHIPPED.items():
+            target = Path(self.build_lib) / dest
+            target.mkdir(parents=True, exist_ok=True)
+            for src in ROOT.glob(pattern):
+                shutil.copy2(src, target / src.name)
+
+
+setup(cmdclass={"build_py": BuildWithData})
