@@ -1,0 +1,1 @@
+"""Vision: one module per detector, the detector registry and the worker pool."""

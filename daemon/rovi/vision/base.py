@@ -1,0 +1,154 @@
+"""What every detector shares: the Detection record, the Detector base class and the registry.
+
+A detector is a small class with typed ``Params`` (a dataclass), ``detect(frame)`` returning
+a list of JSON-serialisable detections in full-frame pixel coordinates, and ``draw`` for
+annotated output. Detectors register under the name the config uses (``color``, ``qr``...).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from rovi.errors import ConfigError, VisionError
+
+
+@dataclass(slots=True)
+class Detection:
+    """One thing seen in a frame. Subclasses add the detector's own fields."""
+
+    detector: str
+    label: str
+    center: tuple[float, float] | None = None
+    bbox: tuple[int, int, int, int] | None = None
+    confidence: float = 1.0
+
+    def to_json(self) -> dict[str, Any]:
+        return _jsonable(dataclasses.asdict(self))
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, float):
+        return round(value, 3)
+    return value
+
+
+def as_bgr(frame: np.ndarray) -> np.ndarray:
+    """Accept grey, BGR or BGRA uint8 frames; refuse anything else with a plain message."""
+    if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8:
+        raise VisionError("frame must be a uint8 numpy array")
+    if frame.ndim == 2:
+        return np.ascontiguousarray(np.repeat(frame[:, :, None], 3, axis=2))
+    if frame.ndim == 3 and frame.shape[2] == 3:
+        return frame
+    if frame.ndim == 3 and frame.shape[2] == 4:
+        return np.ascontiguousarray(frame[:, :, :3])
+    raise VisionError(f"frame shape {frame.shape} is not grey, BGR or BGRA")
+
+
+class Detector:
+    """Base class. Subclasses set ``name`` and ``Params`` and implement ``detect``."""
+
+    name: ClassVar[str] = ""
+
+    @dataclass
+    class Params:
+        pass
+
+    def __init__(self, params: "Detector.Params | None" = None):
+        self.params = params if params is not None else self.Params()
+
+    @classmethod
+    def from_config(cls, values: dict[str, Any], locate=None, path: tuple[str, ...] = ()) -> "Detector":
+        """Build from a config mapping. Override when a parameter needs loading (thresholds files)."""
+        where = f"{locate(path)}: {'.'.join(path)}." if locate else ""
+        return cls(params_from_dict(cls.Params, values, where))
+
+    def detect(self, frame: np.ndarray) -> list[Detection]:
+        raise NotImplementedError
+
+    def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
+        return frame
+
+
+REGISTRY: dict[str, type[Detector]] = {}
+
+
+def register(cls: type[Detector]) -> type[Detector]:
+    """Class decorator: make a detector available under ``cls.name``."""
+    REGISTRY[cls.name] = cls
+    return cls
+
+
+def params_from_dict(cls: type, values: dict[str, Any], where: str = "") -> Any:
+    """Build a Params dataclass from a config mapping; unknown keys and wrong types are errors."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    problems = [f"{where}{key}: unknown parameter" for key in values if key not in fields]
+    if problems:
+        raise ConfigError(problems)
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}{exc}") from exc
+
+
+def _no_location(path: tuple[str, ...]) -> str:
+    return "<config>"
+
+
+def build_detectors(section: dict[str, Any], locate=_no_location, path: tuple[str, ...] = ("detectors",)) -> list[Detector]:
+    """Build the detectors a config's ``detectors:`` mapping names, in its order.
+
+    Detector ``NAME`` lives in module ``rovi.vision.NAME`` (imported only when used).
+    ``locate(key_path)`` returns ``file:line`` for a key path, so every problem reads
+    ``file:line: detectors.color.min_area: what is wrong``. All problems are collected
+    before one ConfigError is raised.
+    """
+    import importlib
+    import importlib.util
+
+    detectors: list[Detector] = []
+    problems: list[str] = []
+    for name, values in (section or {}).items():
+        key = path + (str(name),)
+        if importlib.util.find_spec(f"rovi.vision.{name}") is None or name in ("base", "pool", "bench"):
+            problems.append(f"{locate(key)}: {'.'.join(key)}: unknown detector (known: {', '.join(known_detectors())})")
+            continue
+        importlib.import_module(f"rovi.vision.{name}")
+        cls = REGISTRY.get(name)
+        if cls is None:
+            problems.append(f"{locate(key)}: {'.'.join(key)}: module does not register a detector")
+            continue
+        if values is None:
+            values = {}
+        if not isinstance(values, dict):
+            problems.append(f"{locate(key)}: {'.'.join(key)}: expected a mapping of parameters")
+            continue
+        try:
+            detectors.append(cls.from_config(values, locate, key))
+        except ConfigError as exc:
+            problems.extend(exc.problems)
+    if problems:
+        raise ConfigError(problems)
+    return detectors
+
+
+DETECTOR_NAMES = (
+    "color", "circles", "shapes", "traffic_light", "qr", "line",
+    "apriltag", "angle", "trail", "corners", "watershed",
+)
+
+
+def known_detectors() -> tuple[str, ...]:
+    return DETECTOR_NAMES
