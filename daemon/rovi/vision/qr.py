@@ -1,0 +1,268 @@
+"""QR codes: several per frame, with their corners, decoded by a chain of passes.
+
+The order was chosen by measuring on the 55 real photos of ``shared/testdata/qr-photos``
+(``benchmark_photos``): zxing-cpp alone reads 52 of them in well under a millisecond, so it
+runs first on the grey frame and a later pass runs only when nothing was decoded yet. Two
+fallbacks rescued one photo each: a 2x area downscale (a code printed on a textured
+cracker) and a "white threshold" for artistic codes whose dark modules are filled with a
+photograph. pyzbar, OpenCV and zxing-cpp's global binariser rescued none of the rest, so
+they are available as passes but not in the default chain. The one photo still missed
+(set2/13) decodes, with zxing-cpp and pyzbar alike, to "photography" where its ``.txt``
+says "photograph".
+
+Payloads are untrusted: they are only ever carried as text (``label``) and never
+interpreted. Bytes that are not valid text are replaced, not trusted.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import cv2
+import numpy as np
+
+from rovi.errors import VisionError
+from rovi.vision.base import Detection, Detector, as_bgr, register
+
+Corners = tuple[tuple[float, float], tuple[float, float], tuple[float, float], tuple[float, float]]
+
+
+@dataclass(slots=True)
+class QRDetection(Detection):
+    """One decoded code. ``corners`` follow the symbol: top-left, top-right, bottom-right, bottom-left."""
+
+    corners: Corners | None = None
+    engine: str = ""
+    stage: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class _Found:
+    text: str
+    corners: np.ndarray  # 4x2 float, symbol order, in the coordinates of the image the pass saw
+    engine: str
+
+
+def _normalise(text: str) -> str:
+    return text.replace("\r\n", "\n")
+
+
+def _zxing(gray: np.ndarray, binarizer: str = "LocalAverage") -> list[_Found]:
+    import zxingcpp
+
+    found = []
+    for code in zxingcpp.read_barcodes(
+        gray,
+        formats=zxingcpp.BarcodeFormat.QRCode,
+        # Plain keeps the decoded characters as they are; the default (HRI) rewrites
+        # control characters as "<SOH>" and so changes the payload.
+        text_mode=zxingcpp.TextMode.Plain,
+        binarizer=getattr(zxingcpp.Binarizer, binarizer),
+    ):
+        pos = code.position
+        pts = [pos.top_left, pos.top_right, pos.bottom_right, pos.bottom_left]
+        corners = np.array([[p.x, p.y] for p in pts], dtype=np.float64)
+        found.append(_Found(code.text, corners, "zxing-cpp"))
+    return found
+
+
+def _pyzbar(gray: np.ndarray) -> list[_Found]:
+    from pyzbar import pyzbar
+
+    found = []
+    for code in pyzbar.decode(gray, symbols=[pyzbar.ZBarSymbol.QRCODE]):
+        poly = np.array([[p.x, p.y] for p in code.polygon], dtype=np.float64)
+        if len(poly) != 4:
+            poly = cv2.boxPoints(cv2.minAreaRect(poly.astype(np.float32))).astype(np.float64)
+        found.append(_Found(code.data.decode("utf-8", errors="replace"), poly, "pyzbar"))
+    return found
+
+
+def _opencv(gray: np.ndarray) -> list[_Found]:
+    # The Bytes variant: the str variant raises UnicodeDecodeError on non-UTF-8 payloads.
+    ok, payloads, points, _ = cv2.QRCodeDetector().detectAndDecodeBytesMulti(gray)
+    if not ok or points is None:
+        return []
+    return [
+        _Found(bytes(b).decode("utf-8", errors="replace"), p.reshape(4, 2).astype(np.float64), "opencv")
+        for b, p in zip(payloads, points) if len(b)
+    ]
+
+
+def _scaled(run: Callable[[np.ndarray], list[_Found]], factor: float) -> Callable[[np.ndarray], list[_Found]]:
+    def scaled_pass(gray: np.ndarray) -> list[_Found]:
+        small = cv2.resize(gray, None, fx=factor, fy=factor, interpolation=cv2.INTER_AREA)
+        return [_Found(f.text, f.corners / factor, f.engine) for f in run(small)]
+
+    return scaled_pass
+
+
+_PAD = 16
+
+
+def _white(gray: np.ndarray, threshold: int) -> list[_Found]:
+    # Artistic codes draw dark modules as outlined photo patches: only pure white is "light".
+    binary = np.where(gray > threshold, 255, 0).astype(np.uint8)
+    padded = cv2.copyMakeBorder(binary, _PAD, _PAD, _PAD, _PAD, cv2.BORDER_CONSTANT, value=255)
+    return [_Found(f.text, f.corners - _PAD, f.engine) for f in _zxing(padded, "GlobalHistogram")]
+
+
+def _passes(white_threshold: int) -> dict[str, Callable[[np.ndarray], list[_Found]]]:
+    return {
+        "zxing": _zxing,
+        "zxing_global": lambda g: _zxing(g, "GlobalHistogram"),
+        "zxing_half": _scaled(_zxing, 0.5),
+        "zxing_half_global": _scaled(lambda g: _zxing(g, "GlobalHistogram"), 0.5),
+        "white": lambda g: _white(g, white_threshold),
+        "pyzbar": _pyzbar,
+        "opencv": _opencv,
+    }
+
+
+PASS_NAMES = tuple(_passes(0))
+DEFAULT_PASSES = ("zxing", "zxing_half", "white")
+
+
+@register
+class QRDetector(Detector):
+    name = "qr"
+
+    @dataclass
+    class Params:
+        # Tried in order until one decodes something; trim the list to bound the time on
+        # frames without a code (every pass then runs).
+        passes: list[str] = field(default_factory=lambda: list(DEFAULT_PASSES))
+        white_threshold: int = 220
+        max_codes: int = 16
+
+        def __post_init__(self):
+            unknown = [p for p in self.passes if p not in PASS_NAMES]
+            if unknown or not self.passes:
+                raise ValueError(f"passes: unknown {unknown or 'empty list'} (known: {', '.join(PASS_NAMES)})")
+            if not 0 < self.white_threshold < 255:
+                raise ValueError("white_threshold must be between 1 and 254")
+            if self.max_codes < 1:
+                raise ValueError("max_codes must be at least 1")
+
+    def __init__(self, params: "QRDetector.Params | None" = None):
+        super().__init__(params)
+        table = _passes(self.params.white_threshold)
+        self._chain = [(name, table[name]) for name in self.params.passes]
+
+    def detect(self, frame: np.ndarray) -> list[QRDetection]:
+        gray = _gray(frame)
+        if gray.shape[0] < 21 or gray.shape[1] < 21:
+            return []  # smaller than a version-1 code at one pixel per module
+        for stage, run in self._chain:
+            found = run(gray)
+            if found:
+                return [_detection(f, stage) for f in _unique(found)[: self.params.max_codes]]
+        return []
+
+    def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
+        out = as_bgr(frame).copy()
+        for det in detections:
+            if not isinstance(det, QRDetection) or det.corners is None:
+                continue
+            pts = np.array(det.corners, dtype=np.int32).reshape(-1, 1, 2)
+            cv2.polylines(out, [pts], True, (0, 255, 0), 2)
+            cv2.circle(out, tuple(int(v) for v in pts[0, 0]), 5, (0, 0, 255), -1)
+            x, y = pts[0, 0]
+            cv2.putText(out, printable(det.label, 40), (int(x), max(12, int(y) - 6)),
+                        cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 255), 1, cv2.LINE_AA)
+        return out
+
+
+def printable(text: str, limit: int = 80) -> str:
+    """ASCII-only, control-free rendering of an untrusted payload for overlays and terminals."""
+    safe = "".join(c if " " <= c <= "~" else "?" for c in text)
+    return safe if len(safe) <= limit else safe[: limit - 3] + "..."
+
+
+def _gray(frame: np.ndarray) -> np.ndarray:
+    if isinstance(frame, np.ndarray) and frame.dtype == np.uint8 and frame.ndim == 2:
+        return np.ascontiguousarray(frame)
+    bgr = as_bgr(frame)
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+
+
+def _unique(found: list[_Found]) -> list[_Found]:
+    """Drop repeats of one code (same text, centres within a few pixels)."""
+    kept: list[_Found] = []
+    for f in found:
+        c = f.corners.mean(axis=0)
+        if not any(k.text == f.text and np.linalg.norm(k.corners.mean(axis=0) - c) < 8 for k in kept):
+            kept.append(f)
+    return kept
+
+
+def _detection(f: _Found, stage: str) -> QRDetection:
+    xs, ys = f.corners[:, 0], f.corners[:, 1]
+    x0, y0 = int(np.floor(xs.min())), int(np.floor(ys.min()))
+    bbox = (x0, y0, int(np.ceil(xs.max())) - x0, int(np.ceil(ys.max())) - y0)
+    corners = tuple((float(x), float(y)) for x, y in f.corners)
+    return QRDetection(
+        detector="qr", label=_normalise(f.text), center=(float(xs.mean()), float(ys.mean())),
+        bbox=bbox, corners=corners, engine=f.engine, stage=stage,
+    )
+
+
+def default_photo_dir() -> Path:
+    """``../shared/testdata/qr-photos`` beside the repository (source checkouts only)."""
+    return Path(__file__).resolve().parents[3].parent / "shared" / "testdata" / "qr-photos"
+
+
+def load_photos(path: Path) -> list[tuple[Path, str]]:
+    """(photo, expected text) pairs: every ``N.png`` with an ``N.txt`` under ``path``."""
+    pairs = []
+    for png in sorted(Path(path).rglob("*.png")):
+        txt = png.with_suffix(".txt")
+        if txt.exists():
+            pairs.append((png, _normalise(txt.read_bytes().decode("utf-8", errors="replace"))))
+    if not pairs:
+        raise VisionError(f"{path}: no N.png photos with N.txt expectations")
+    return pairs
+
+
+def benchmark_photos(path: Path | str | None = None, engines: bool = True) -> dict[str, Any]:
+    """Score and per-photo time of the default chain (and of each engine alone) on real photos.
+
+    Figures, not a test: one thread, the decode only (the image is read before timing).
+    """
+    path = Path(path) if path is not None else default_photo_dir()
+    photos = [(p, cv2.imread(str(p), cv2.IMREAD_UNCHANGED), want) for p, want in load_photos(path)]
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        chains = {"pipeline": list(DEFAULT_PASSES)}
+        if engines:
+            chains.update({"zxing-cpp": ["zxing"], "pyzbar": ["pyzbar"], "opencv": ["opencv"],
+                           "all_engines": ["zxing", "pyzbar", "opencv"]})
+        figures: dict[str, Any] = {"photos": len(photos), "path": str(path)}
+        for label, passes in chains.items():
+            figures[label] = _score(QRDetector(QRDetector.Params(passes=passes)), photos)
+    finally:
+        cv2.setNumThreads(threads)
+    return figures
+
+
+def _score(detector: QRDetector, photos: list[tuple[Path, np.ndarray, str]]) -> dict[str, Any]:
+    times, missed, stages = [], [], {}
+    for path, image, want in photos:
+        start = time.perf_counter()
+        found = detector.detect(image)
+        times.append((time.perf_counter() - start) * 1000)
+        hit = next((d for d in found if d.label == want), None)
+        if hit is None:
+            missed.append(f"{path.parent.name}/{path.name}")
+        else:
+            stages[hit.stage] = stages.get(hit.stage, 0) + 1
+    return {
+        "score": len(photos) - len(missed), "median_ms": round(statistics.median(times), 3),
+        "p90_ms": round(sorted(times)[int(0.9 * (len(times) - 1))], 3), "max_ms": round(max(times), 3),
+        "missed": missed, "stages": stages,
+    }
