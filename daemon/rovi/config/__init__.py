@@ -1,0 +1,94 @@
+"""One YAML file configures the daemon; ``load_config`` validates all of it into typed sections.
+
+Every problem is collected as ``file:line: key: what is wrong`` and raised together as one
+ConfigError, before anything (camera, serial port) is opened.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rovi.config.fields import Context, build, is_invalid
+from rovi.config.loader import Source, load_file, parse_text
+from rovi.config.schema import (CameraConfig, LinkConfig, LoggingConfig, PidConfig, PipelineConfig,
+                                RobotConfig, StatsConfig)
+from rovi.errors import ConfigError
+
+DEFAULT_PATH = "/etc/rovi/rovi.yaml"
+
+SECTIONS: dict[str, type] = {
+    "camera": CameraConfig,
+    "link": LinkConfig,
+    "robot": RobotConfig,
+    "pid": PidConfig,
+    "logging": LoggingConfig,
+    "stats": StatsConfig,
+    "pipeline": PipelineConfig,
+}
+TOP_LEVEL = ("camera", "detectors", "behaviours", "link", "robot", "pid", "logging", "stats", "pipeline")
+
+
+@dataclass
+class Config:
+    source: str
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    link: LinkConfig = field(default_factory=LinkConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    pid: PidConfig = field(default_factory=PidConfig)
+    logging: LoggingConfig = field(default_factory=LoggingConfig)
+    stats: StatsConfig = field(default_factory=StatsConfig)
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    detectors: list = field(default_factory=list)  # rovi.vision.base.Detector instances, config order
+    behaviours: list = field(default_factory=list)  # rovi.motion.behaviour.Behaviour instances, config order
+
+    @property
+    def workers(self) -> int:
+        return self.pipeline.workers or os.cpu_count() or 1
+
+
+def from_source(src: Source) -> Config:
+    from rovi.motion.behaviour import Env
+    from rovi.motion.behaviours import build_behaviours
+    from rovi.vision.base import build_detectors
+
+    ctx = Context(src.locate, Path(src.name).resolve().parent)
+    ctx.problems.extend(src.problems)
+    data = src.data
+    if data is None:
+        raise ConfigError([*ctx.problems, f"{src.name}:1: config: the file is empty"])
+    if not isinstance(data, dict):
+        raise ConfigError([*ctx.problems, f"{src.name}:1: config: expected a mapping of sections, got {type(data).__name__}"])
+    for key in data:
+        if key not in TOP_LEVEL:
+            ctx.problem((key,), f"unknown section (known: {', '.join(TOP_LEVEL)})")
+    sections: dict[str, Any] = {}
+    for name, cls in SECTIONS.items():
+        value = build(cls, data.get(name), (name,), ctx)
+        sections[name] = cls() if is_invalid(value) else value
+    config = Config(source=src.name, **sections)
+
+    raw_detectors = data.get("detectors")
+    if raw_detectors is not None and not isinstance(raw_detectors, dict):
+        ctx.problem(("detectors",), "expected a mapping of detector name -> parameters")
+    elif raw_detectors:
+        try:
+            config.detectors = build_detectors(raw_detectors, src.locate)
+        except ConfigError as exc:
+            ctx.problems.extend(exc.problems)
+    detector_names = set(raw_detectors) if isinstance(raw_detectors, dict) else set()
+    config.behaviours = build_behaviours(data.get("behaviours"), Env(config.robot, config.pid), ctx, detector_names)
+    if ctx.problems:
+        raise ConfigError(ctx.problems)
+    return config
+
+
+def load_config(path: str | os.PathLike) -> Config:
+    """Load and validate ``path``; ConfigError lists every problem."""
+    return from_source(load_file(path))
+
+
+def load_text(text: str, name: str = "<config>") -> Config:
+    return from_source(parse_text(text, name))

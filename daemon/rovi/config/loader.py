@@ -1,0 +1,97 @@
+"""Read a YAML file into plain Python values while remembering where every key was written.
+
+Validation reports ``file:line: key: what is wrong``, so the loader keeps, for each key path
+(``("robot", "wheel_radius_m")``, ``("behaviours", "color_track", "priority")``), the line of
+the key in the file. Lists are indexed by position in the path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from rovi.errors import ConfigError
+
+KeyPath = tuple[Any, ...]
+
+
+@dataclass
+class Source:
+    """A loaded document: its values and the line of every key path."""
+
+    name: str
+    data: Any
+    lines: dict[KeyPath, int] = field(default_factory=dict)
+    problems: list[str] = field(default_factory=list)
+
+    def locate(self, path: KeyPath) -> str:
+        """``file:line`` of the deepest written prefix of ``path`` (a missing key points at its parent)."""
+        path = tuple(path)
+        while path and path not in self.lines:
+            path = path[:-1]
+        return f"{self.name}:{self.lines.get(path, 1)}"
+
+
+def _walk(node: yaml.Node, path: KeyPath, src: Source) -> None:
+    if isinstance(node, yaml.MappingNode):
+        seen: set[Any] = set()
+        for key_node, value_node in node.value:
+            key = key_node.value if isinstance(key_node, yaml.ScalarNode) else str(key_node.value)
+            key_path = path + (key,)
+            if key in seen:
+                src.problems.append(f"{src.name}:{key_node.start_mark.line + 1}: {_dotted(key_path)}: duplicate key")
+            seen.add(key)
+            src.lines[key_path] = key_node.start_mark.line + 1
+            _walk(value_node, key_path, src)
+    elif isinstance(node, yaml.SequenceNode):
+        for index, item in enumerate(node.value):
+            item_path = path + (index,)
+            src.lines[item_path] = item.start_mark.line + 1
+            _walk(item, item_path, src)
+
+
+def _dotted(path: KeyPath) -> str:
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "<root>"
+
+
+def dotted(path: KeyPath) -> str:
+    """``robot.motor_map[1]`` for ``("robot", "motor_map", 1)``."""
+    return _dotted(path)
+
+
+def parse_text(text: str, name: str) -> Source:
+    """Parse YAML text; syntax errors become ConfigError with the offending line."""
+    try:
+        loader = yaml.SafeLoader(text)
+        try:
+            node = loader.get_single_node()
+            data = loader.construct_document(node) if node is not None else None
+        finally:
+            loader.dispose()
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark else 1
+        raise ConfigError(f"{name}:{line}: yaml: {exc.problem or exc.context}") from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{name}:1: yaml: {exc}") from exc
+    src = Source(name=name, data=data)
+    if node is not None:
+        src.lines[()] = node.start_mark.line + 1
+        _walk(node, (), src)
+    return src
+
+
+def load_file(path: str | Path) -> Source:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ConfigError(f"{path}:1: config: cannot read: {reason}") from exc
+    return parse_text(text, str(path))

@@ -1,0 +1,165 @@
+"""The config sections as typed dataclasses: what each key means, its type, default and range.
+
+Read this file like a manual: every key a ``rovi.yaml`` may hold is a field here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from rovi.config.fields import Context, opt
+from rovi.config.loader import KeyPath
+
+# V4L2 control names (as v4l2-ctl spells them) the capture room knows how to set and read back.
+V4L2_CONTROLS = (
+    "auto_exposure", "exposure_time_absolute", "exposure_dynamic_framerate",
+    "white_balance_automatic", "white_balance_temperature", "gain", "power_line_frequency",
+    "brightness", "contrast", "saturation", "hue", "sharpness", "backlight_compensation",
+    "focus_automatic_continuous", "focus_absolute",
+)
+
+
+@dataclass
+class SceneConfig:
+    """The synthetic camera: a coloured ball on a plain floor, moving horizontally."""
+
+    ball: Literal["red", "green", "blue", "yellow", "none"] = "red"
+    x: float = opt(0.5, lo=-1.0, hi=2.0, doc="start centre, fraction of the frame width")
+    y: float = opt(0.5, lo=0.0, hi=1.0, doc="centre, fraction of the frame height")
+    vx: float = opt(0.0, lo=-10.0, hi=10.0, doc="frame widths per second; negative moves left")
+    radius: int = opt(40, lo=2, hi=1000, doc="pixels")
+    bounce: bool = opt(False, doc="bounce off the edges instead of leaving the frame")
+    noise: float = opt(0.0, lo=0.0, hi=64.0, doc="std-dev of Gaussian pixel noise")
+    seed: int = opt(0, lo=0)
+
+
+@dataclass
+class CameraConfig:
+    source: Literal["v4l2", "video", "images", "synthetic"] = "v4l2"
+    device: str = opt("/dev/video0", doc="V4L2 device; prefer /dev/v4l/by-id/...")
+    path: str | None = opt(None, doc="video file (source: video) or image folder (source: images)")
+    fourcc: Literal["MJPG", "YUYV"] = "MJPG"
+    width: int = opt(640, lo=16, hi=4096)
+    height: int = opt(480, lo=16, hi=4096)
+    fps: float = opt(30.0, lo=0.5, hi=240.0)
+    controls: dict[str, int] = opt(factory=dict, doc="V4L2 controls applied at start and read back")
+    loop: bool = opt(True, doc="video/images: start again at the end")
+    realtime: bool = opt(True, doc="video/images/synthetic: pace frames at fps")
+    retry_initial_s: float = opt(0.5, lo=0.05, hi=60.0, doc="first reopen delay after the camera is lost")
+    retry_max_s: float = opt(5.0, lo=0.05, hi=600.0, doc="reopen delay doubles up to this")
+    synthetic: SceneConfig = opt(factory=SceneConfig)
+
+    def validate(self, ctx: Context, path: KeyPath) -> None:
+        for name in self.controls:
+            if name not in V4L2_CONTROLS:
+                ctx.problem(path + ("controls", name), f"unknown V4L2 control (known: {', '.join(V4L2_CONTROLS)})")
+        if self.source in ("video", "images"):
+            kind = "file" if self.source == "video" else "dir"
+            if self.path is None:
+                ctx.problem(path, f"source {self.source} needs 'path' (a {kind})")
+            else:
+                resolved = ctx.resolve(self.path)
+                if not (resolved.is_file() if kind == "file" else resolved.is_dir()):
+                    ctx.problem(path + ("path",), f"{kind} not found: {resolved}")
+                else:
+                    self.path = str(resolved)
+        if self.retry_max_s < self.retry_initial_s:
+            ctx.problem(path + ("retry_max_s",), "must be >= retry_initial_s")
+
+
+@dataclass
+class LinkConfig:
+    port: str = opt("/dev/rovi-mcu", doc="serial device, pyserial URL, 'emulator' or 'simavr'")
+    baud: int | None = opt(None, lo=9600, hi=2_000_000, doc="default: the protocol's DEFAULT_BAUD")
+    link_timeout_ms: int = opt(250, lo=50, hi=5000, doc="firmware deadman: motors stop without host frames")
+    encoder_period_ms: int = opt(20, lo=0, hi=1000)
+    sonar_period_ms: int = opt(50, lo=0, hi=1000)
+    status_period_ms: int = opt(500, lo=0, hi=10000)
+    handshake_timeout_s: float = opt(5.0, lo=0.1, hi=60.0)
+
+    def validate(self, ctx: Context, path: KeyPath) -> None:
+        if not self.port:
+            ctx.problem(path + ("port",), "must not be empty")
+
+
+@dataclass
+class SteeringConfig:
+    """Ackermann steering servo."""
+
+    servo: int = opt(0, lo=0, hi=7)
+    center_us: int = opt(1500, lo=500, hi=2500)
+    us_per_rad: float = opt(1000.0, lo=-5000.0, hi=5000.0, doc="negative when the servo is mounted reversed")
+    max_angle_rad: float = opt(0.5, lo=0.05, hi=1.2)
+
+
+WHEELS = {"diff": 2, "mecanum": 4, "ackermann": 2}
+
+
+@dataclass
+class RobotConfig:
+    kinematics: Literal["diff", "mecanum", "ackermann"] = "diff"
+    wheel_radius_m: float = opt(0.033, lo=0.005, hi=0.5)
+    track_width_m: float = opt(0.15, lo=0.02, hi=2.0, doc="left-right wheel distance")
+    wheel_base_m: float = opt(0.15, lo=0.02, hi=2.0, doc="front-rear axle distance (mecanum, ackermann)")
+    ticks_per_rev: int = opt(1320, lo=1, hi=1_000_000, doc="encoder ticks per wheel revolution")
+    max_wheel_speed_mps: float = opt(0.5, lo=0.01, hi=20.0, doc="wheel rim speed at full PWM")
+    max_speed_mps: float = opt(0.3, lo=0.0, hi=20.0, doc="body speed limit")
+    max_omega_rps: float = opt(2.0, lo=0.0, hi=50.0, doc="body turn-rate limit, rad/s")
+    max_accel_mps2: float = opt(1.0, lo=0.01, hi=100.0)
+    max_alpha_rps2: float = opt(8.0, lo=0.01, hi=500.0, doc="angular acceleration limit, rad/s²")
+    motor_map: list[int] = opt(factory=lambda: [0, 1], lo=0, hi=3,
+                               doc="motor channel per wheel: diff [left, right]; mecanum [fl, fr, rl, rr]")
+    motor_invert: list[bool] = opt(factory=list, doc="per wheel, true when the motor is mounted reversed")
+    steering: SteeringConfig = opt(factory=SteeringConfig)
+
+    @property
+    def wheels(self) -> int:
+        return WHEELS[self.kinematics]
+
+    def validate(self, ctx: Context, path: KeyPath) -> None:
+        if len(self.motor_map) != self.wheels:
+            ctx.problem(path + ("motor_map",), f"{self.kinematics} needs {self.wheels} channels, got {len(self.motor_map)}")
+        if len(set(self.motor_map)) != len(self.motor_map):
+            ctx.problem(path + ("motor_map",), "a channel appears twice")
+        if self.motor_invert and len(self.motor_invert) != len(self.motor_map):
+            ctx.problem(path + ("motor_invert",), f"needs one entry per wheel ({len(self.motor_map)})")
+
+
+@dataclass
+class PidGains:
+    kp: float = opt(1.0, lo=0.0, hi=1000.0)
+    ki: float = opt(0.0, lo=0.0, hi=1000.0)
+    kd: float = opt(0.0, lo=0.0, hi=1000.0)
+    i_limit: float = opt(1.0, lo=0.0, hi=1000.0, doc="clamp of the integral term")
+
+
+@dataclass
+class WheelPid(PidGains):
+    period_ms: int = opt(20, lo=1, hi=1000)
+
+
+@dataclass
+class PidConfig:
+    motor_mode: Literal["pwm", "ticks"] = opt("pwm", doc="ticks: the MCU runs the wheel PID on encoder speed")
+    wheel: WheelPid = opt(factory=lambda: WheelPid(kp=0.8, ki=0.2, kd=0.0))
+    heading: PidGains = opt(factory=lambda: PidGains(kp=2.5, ki=0.0, kd=0.15),
+                            doc="host PID turning toward a target (error: offset from the image centre, -1..1)")
+
+
+@dataclass
+class LoggingConfig:
+    level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
+    target: Literal["auto", "journal", "stderr"] = opt("auto", doc="auto: journald when its socket exists")
+
+
+@dataclass
+class StatsConfig:
+    interval_s: float = opt(10.0, lo=0.2, hi=3600.0, doc="a stats line every this many seconds")
+
+
+@dataclass
+class PipelineConfig:
+    workers: int | None = opt(None, lo=1, hi=64, doc="detector threads; default: CPU cores")
+    tick_hz: float = opt(20.0, lo=1.0, hi=500.0, doc="motion decisions per second when frames do not arrive")
+    stale_s: float = opt(0.5, lo=0.01, hi=10.0, doc="detections older than this count as nothing seen")

@@ -1,0 +1,1 @@
+"""Motion decision: kinematics, odometry, PID, behaviours (plug-ins) and the arbiter."""

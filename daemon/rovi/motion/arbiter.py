@@ -1,0 +1,95 @@
+"""Pick one proposal per tick, limit acceleration, and turn body velocity into motor channel values.
+
+Safe by construction: no proposal, a ``stop`` proposal or a lost camera/link all give zero at once
+(decelerating to a stop is never rate-limited); only ordinary proposals are smoothed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from rovi.config.schema import PidConfig, RobotConfig
+from rovi.motion.behaviour import Proposal
+from rovi.motion.kinematics import Kinematics, Twist, WheelCommand, make_kinematics
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    source: str  # the winning behaviour, or "none"
+    twist: Twist
+    wheels: WheelCommand
+    motors: tuple[int, ...]  # value per motor channel (PWM or ticks/s, per pid.motor_mode)
+    proposal: Proposal | None = None
+    steer_us: int | None = None
+
+    @property
+    def moving(self) -> bool:
+        return any(self.motors)
+
+
+def _clamp(value: float, limit: float) -> float:
+    return max(-limit, min(limit, value))
+
+
+def _approach(current: float, target: float, step: float) -> float:
+    return target if abs(target - current) <= step else current + math.copysign(step, target - current)
+
+
+class Drive:
+    """Wheel rim speeds (m/s) -> signed values per motor channel."""
+
+    def __init__(self, robot: RobotConfig, pid: PidConfig, channels: int = 4):
+        self.robot = robot
+        self.ticks = pid.motor_mode == "ticks"
+        self.channels = max(channels, max(robot.motor_map) + 1)
+        self.invert = robot.motor_invert or [False] * len(robot.motor_map)
+        self._ticks_per_m = robot.ticks_per_rev / (2 * math.pi * robot.wheel_radius_m)
+
+    def values(self, wheels: WheelCommand) -> tuple[int, ...]:
+        out = [0] * self.channels
+        for speed, channel, inverted in zip(wheels.speeds, self.robot.motor_map, self.invert):
+            speed = -speed if inverted else speed
+            if self.ticks:
+                out[channel] = int(round(speed * self._ticks_per_m))
+            else:
+                out[channel] = int(round(_clamp(speed / self.robot.max_wheel_speed_mps, 1.0) * 255))
+        return tuple(out)
+
+
+class Arbiter:
+    def __init__(self, robot: RobotConfig, pid: PidConfig, channels: int = 4, kinematics: Kinematics | None = None):
+        self.robot = robot
+        self.kinematics = kinematics or make_kinematics(robot)
+        self.drive = Drive(robot, pid, channels)
+        self.twist = Twist()
+        self._last_t: float | None = None
+
+    def stop_now(self) -> Decision:
+        self.twist = Twist()
+        return self._decision("none", None)
+
+    def decide(self, proposals: list[Proposal | None], t: float) -> Decision:
+        dt = 0.0 if self._last_t is None else min(max(t - self._last_t, 0.0), 0.2)
+        self._last_t = t
+        candidates = [p for p in proposals if p is not None]
+        if not candidates:
+            return self.stop_now()
+        best = max(candidates, key=lambda p: p.priority)  # max() keeps the first of equals: config order
+        if best.stop:
+            self.twist = Twist()
+            return self._decision(best.source, best)
+        r = self.robot
+        target = Twist(_clamp(best.vx, r.max_speed_mps), _clamp(best.vy, r.max_speed_mps), _clamp(best.omega, r.max_omega_rps))
+        dv, dw = r.max_accel_mps2 * dt, r.max_alpha_rps2 * dt
+        self.twist = Twist(_approach(self.twist.vx, target.vx, dv), _approach(self.twist.vy, target.vy, dv),
+                           _approach(self.twist.omega, target.omega, dw))
+        return self._decision(best.source, best)
+
+    def _decision(self, source: str, proposal: Proposal | None) -> Decision:
+        wheels = self.kinematics.inverse(self.twist)
+        steer_us = None
+        if wheels.steer_rad is not None:
+            s = self.robot.steering
+            steer_us = int(round(s.center_us + s.us_per_rad * wheels.steer_rad))
+        return Decision(source, self.twist, wheels, self.drive.values(wheels), proposal, steer_us)

@@ -1,0 +1,92 @@
+"""The behaviour plug-in interface: what a behaviour sees each tick and what it may propose.
+
+A behaviour is a class in ``rovi.motion.behaviours.NAME`` registered under ``NAME`` (the key the
+config's ``behaviours:`` section uses), with typed ``Params`` (always carrying ``priority``) and
+``propose(perception) -> Proposal | None``. ``None`` means "nothing to say"; the arbiter stops the
+robot when nobody has anything to say.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+from rovi.config.fields import opt
+from rovi.config.schema import PidConfig, RobotConfig
+from rovi.motion.odometry import Pose
+from rovi.vision.base import Detection
+
+# Priority bands (higher wins): safety stop > explicit command > tracking / line > idle.
+SAFETY, COMMAND, TRACKING, IDLE = 100, 75, 50, 0
+
+
+@dataclass(frozen=True, slots=True)
+class Beep:
+    freq_hz: int = 1900
+    on_ms: int = 200
+    off_ms: int = 10
+    repeat: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class Proposal:
+    """Body velocity plus actuator actions. ``stop`` asks for zero now, past the acceleration limit."""
+
+    source: str
+    priority: int
+    vx: float = 0.0
+    vy: float = 0.0
+    omega: float = 0.0
+    stop: bool = False
+    reason: str = ""
+    beep: Beep | None = None
+    rgb: tuple[tuple[int, int, int, int], ...] = ()  # (index, r, g, b)
+    servos: tuple[tuple[int, int, int], ...] = ()  # (id, pulse_us, duration_ms)
+
+
+@dataclass(frozen=True, slots=True)
+class Perception:
+    """Everything a behaviour may look at in one tick. ``detections`` is empty when vision is stale."""
+
+    t: float
+    frame_t: float | None = None
+    frame_size: tuple[int, int] | None = None
+    detections: tuple[Detection, ...] = ()
+    vision_ok: bool = False
+    sonar_mm: int | None = None
+    pose: Pose = field(default_factory=Pose)
+    link_up: bool = True
+
+    def by(self, detector: str, label: str | None = None) -> list[Detection]:
+        return [d for d in self.detections if d.detector == detector and (label is None or d.label == label)]
+
+
+@dataclass(frozen=True, slots=True)
+class Env:
+    """Robot-wide settings a behaviour may need (limits, PID gains)."""
+
+    robot: RobotConfig
+    pid: PidConfig
+
+
+class Behaviour:
+    name: ClassVar[str] = ""
+    needs_detectors: ClassVar[tuple[str, ...]] = ()  # detector names that must be configured
+
+    @dataclass
+    class Params:
+        priority: int = opt(TRACKING, lo=0, hi=1000)
+
+    def __init__(self, params: Any, env: Env):
+        self.params = params
+        self.env = env
+
+    @property
+    def priority(self) -> int:
+        return self.params.priority
+
+    def propose(self, p: Perception) -> Proposal | None:
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Forget state (called when the camera or link comes back)."""

@@ -1,0 +1,43 @@
+"""Stop when the sonar reads closer than a threshold, with hysteresis so it does not chatter."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rovi.config.fields import opt
+from rovi.motion.behaviour import SAFETY, Behaviour, Beep, Perception, Proposal
+from rovi.motion.behaviours import register
+
+
+@register
+class SonarStop(Behaviour):
+    name = "sonar_stop"
+
+    @dataclass
+    class Params:
+        stop_mm: int = opt(200, lo=10, hi=5000)
+        clear_mm: int = opt(250, lo=10, hi=5000, doc="moving again only once farther than this")
+        priority: int = opt(SAFETY, lo=0, hi=1000)
+        beep: bool = opt(True, doc="beep once when it stops")
+
+        def validate(self, ctx, path) -> None:
+            if self.clear_mm < self.stop_mm:
+                ctx.problem(path + ("clear_mm",), "must be >= stop_mm")
+
+    def __init__(self, params, env):
+        super().__init__(params, env)
+        self.blocked = False
+
+    def reset(self) -> None:
+        self.blocked = False
+
+    def propose(self, p: Perception) -> Proposal | None:
+        if p.sonar_mm is None:
+            return None
+        was = self.blocked
+        limit = self.params.clear_mm if was else self.params.stop_mm
+        self.blocked = p.sonar_mm < limit
+        if not self.blocked:
+            return None
+        return Proposal(self.name, self.priority, stop=True, reason=f"obstacle at {p.sonar_mm} mm",
+                        beep=Beep() if self.params.beep and not was else None)
