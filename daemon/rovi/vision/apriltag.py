@@ -1,0 +1,221 @@
+"""AprilTags (tag36h11 by default) with OpenCV's aruco module: id, corners, quality, pose.
+
+OpenCV 5.1's ``ArucoDetector`` carries the AprilTag dictionaries and AprilTag-style corner
+refinement, so no extra dependency is needed. It reports a confidence but not the AprilTag
+library's hamming distance or decision margin, so both are computed here from the tag's
+cells: ``hamming`` = bits that differ from the id's code (best rotation), and
+``decision_margin`` = the smallest distance, in grey levels, of a cell's mean from the
+black/white threshold (small = a bit nearly flipped).
+
+Pose needs the camera intrinsics (``fx``, ``fy``, ``cx``, ``cy``; distortion optional) and
+the tag size (outer edge of the black border, metres); it is solved with IPPE_SQUARE,
+the solver made for one planar square. Without intrinsics the pose is left out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+from rovi.vision.base import Detection, Detector, as_bgr, register
+from rovi.vision.scene_markers import APRILTAG_DICTS
+
+_REFINE = {
+    "apriltag": cv2.aruco.CORNER_REFINE_APRILTAG,
+    "subpix": cv2.aruco.CORNER_REFINE_SUBPIX,
+    "contour": cv2.aruco.CORNER_REFINE_CONTOUR,
+    "none": cv2.aruco.CORNER_REFINE_NONE,
+}
+
+
+@dataclass(slots=True)
+class TagPose:
+    """Tag centre in camera coordinates (x right, y down, z forward), metres; rotation as a
+    Rodrigues vector of the tag frame (x right, y up, z out of the tag)."""
+
+    tvec: tuple[float, float, float]
+    rvec: tuple[float, float, float]
+    distance: float
+    reprojection_px: float
+
+
+@dataclass(slots=True)
+class TagDetection(Detection):
+    """``label`` is the tag id as text; ``tag_id`` the same as a number."""
+
+    tag_id: int = -1
+    family: str = ""
+    corners: tuple[tuple[float, float], ...] | None = None
+    hamming: int = 0
+    decision_margin: float = 0.0
+    pose: TagPose | None = None
+
+
+@register
+class AprilTagDetector(Detector):
+    name = "apriltag"
+
+    @dataclass
+    class Params:
+        family: str = "tag36h11"
+        tag_size: float = 0.05  # metres, outer edge of the black border
+        fx: float | None = None
+        fy: float | None = None
+        cx: float | None = None
+        cy: float | None = None
+        dist: list[float] = field(default_factory=list)
+        refine: str = "apriltag"
+        # aruco's AprilTag refinement finds the most tags but its corners sit half a pixel
+        # off (measured on rendered tags); a cornerSubPix pass brings them to ~0.2 px.
+        subpixel: bool = True
+        max_hamming: int = 2
+        cube: bool = True  # draw a cube on each tag, besides the axes
+
+        def __post_init__(self):
+            if self.family not in APRILTAG_DICTS:
+                raise ValueError(f"family: {self.family!r} is not one of {', '.join(APRILTAG_DICTS)}")
+            if self.refine not in _REFINE:
+                raise ValueError(f"refine: {self.refine!r} is not one of {', '.join(_REFINE)}")
+            if not self.tag_size > 0:
+                raise ValueError("tag_size must be positive (metres)")
+            given = [v is not None for v in (self.fx, self.fy, self.cx, self.cy)]
+            if any(given) and not all(given):
+                raise ValueError("give all of fx, fy, cx, cy (pixels) or none of them")
+            if self.fx is not None and not (self.fx > 0 and self.fy > 0):
+                raise ValueError("fx and fy must be positive")
+            if len(self.dist) not in (0, 4, 5, 8, 12, 14):
+                raise ValueError("dist takes 4, 5, 8, 12 or 14 coefficients")
+
+    def __init__(self, params: "AprilTagDetector.Params | None" = None):
+        super().__init__(params)
+        p = self.params
+        self._dictionary = cv2.aruco.getPredefinedDictionary(APRILTAG_DICTS[p.family])
+        parameters = cv2.aruco.DetectorParameters()
+        parameters.cornerRefinementMethod = _REFINE[p.refine]
+        self._detector = cv2.aruco.ArucoDetector(self._dictionary, parameters)
+        self._camera = None
+        if p.fx is not None:
+            self._camera = np.array([[p.fx, 0, p.cx], [0, p.fy, p.cy], [0, 0, 1]], dtype=np.float64)
+        self._dist = np.array(p.dist or [0.0] * 5, dtype=np.float64)
+        half = p.tag_size / 2
+        # aruco's corner order (clockwise from the tag's top-left) as IPPE_SQUARE wants it.
+        self._object = np.array([[-half, half, 0], [half, half, 0], [half, -half, 0], [-half, -half, 0]],
+                                dtype=np.float64)
+
+    def detect(self, frame: np.ndarray) -> list[TagDetection]:
+        bgr = as_bgr(frame)
+        gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+        if min(gray.shape) < 10:
+            return []
+        corners, ids, confidence, _ = self._detector.detectMarkersWithConfidence(gray)
+        if ids is None:
+            return []
+        found = []
+        for quad, tag_id, conf in zip(corners, ids.ravel(), np.ravel(confidence)):
+            quad = quad.reshape(4, 2).astype(np.float64)
+            if self.params.subpixel:
+                quad = _subpixel(gray, quad)
+            hamming, margin = self._quality(gray, quad, int(tag_id))
+            if hamming > self.params.max_hamming:
+                continue
+            found.append(self._detection(quad, int(tag_id), float(conf), hamming, margin))
+        return found
+
+    def _detection(self, quad: np.ndarray, tag_id: int, conf: float, hamming: int, margin: float) -> TagDetection:
+        x0, y0 = np.floor(quad.min(axis=0)).astype(int)
+        x1, y1 = np.ceil(quad.max(axis=0)).astype(int)
+        return TagDetection(
+            detector="apriltag", label=str(tag_id), center=_centre(quad),
+            bbox=(int(x0), int(y0), int(x1 - x0), int(y1 - y0)), confidence=conf,
+            tag_id=tag_id, family=self.params.family, corners=tuple((float(x), float(y)) for x, y in quad),
+            hamming=hamming, decision_margin=margin, pose=self._pose(quad),
+        )
+
+    def _pose(self, quad: np.ndarray) -> TagPose | None:
+        if self._camera is None:
+            return None
+        ok, rvec, tvec = cv2.solvePnP(self._object, quad, self._camera, self._dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        if not ok:
+            return None
+        projected, _ = cv2.projectPoints(self._object, rvec, tvec, self._camera, self._dist)
+        error = float(np.sqrt(np.mean(np.sum((projected.reshape(4, 2) - quad) ** 2, axis=1))))
+        t = tuple(float(v) for v in tvec.ravel())
+        return TagPose(t, tuple(float(v) for v in rvec.ravel()), float(np.linalg.norm(tvec)), error)
+
+    def _quality(self, gray: np.ndarray, quad: np.ndarray, tag_id: int) -> tuple[int, float]:
+        """Hamming distance to the id's code and the decision margin, from the cell means."""
+        n = self._dictionary.markerSize + 2
+        px = 8  # pixels per cell in the rectified tag
+        side = n * px
+        target = np.array([[0, 0], [side, 0], [side, side], [0, side]], dtype=np.float32)
+        h = cv2.getPerspectiveTransform(quad.astype(np.float32), target)
+        flat = cv2.warpPerspective(gray, h, (side, side), flags=cv2.INTER_LINEAR)
+        # The middle of each cell only: its edges mix with the neighbours.
+        cells = flat.reshape(n, px, n, px)[:, 2:-2, :, 2:-2].mean(axis=(1, 3))
+        inner = cells[1:-1, 1:-1]
+        black = cells[[0, -1], :].ravel().tolist() + cells[:, [0, -1]].ravel().tolist()
+        threshold = (float(np.mean(black)) + float(inner.max())) / 2
+        bits = (inner > threshold).astype(np.uint8)
+        hamming = int(self._dictionary.getDistanceToId(bits, tag_id, True))
+        return hamming, round(float(np.min(np.abs(inner - threshold))), 1)
+
+    def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
+        out = as_bgr(frame).copy()
+        for det in detections:
+            if not isinstance(det, TagDetection) or det.corners is None:
+                continue
+            quad = np.array(det.corners, dtype=np.int32).reshape(-1, 1, 2)
+            cv2.polylines(out, [quad], True, (0, 255, 0), 2)
+            cv2.putText(out, det.label, (int(det.center[0]) - 8, int(det.center[1]) + 5),
+                        cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 0, 255), 2, cv2.LINE_AA)
+            if det.pose is not None and self._camera is not None:
+                self._draw_pose(out, det.pose)
+        return out
+
+    def _draw_pose(self, out: np.ndarray, pose: TagPose) -> None:
+        rvec, tvec = np.array(pose.rvec), np.array(pose.tvec)
+        length = self.params.tag_size
+        cv2.drawFrameAxes(out, self._camera, self._dist, rvec, tvec, length * 0.75, 2)
+        if not self.params.cube:
+            return
+        base = self._object
+        top = base + np.array([0, 0, length])  # z points out of the tag, towards the camera
+        pts, _ = cv2.projectPoints(np.vstack([base, top]), rvec, tvec, self._camera, self._dist)
+        pts = pts.reshape(-1, 2).astype(np.int32)
+        for i in range(4):
+            j = (i + 1) % 4
+            cv2.line(out, tuple(pts[i]), tuple(pts[j]), (255, 128, 0), 2)
+            cv2.line(out, tuple(pts[i + 4]), tuple(pts[j + 4]), (0, 200, 255), 2)
+            cv2.line(out, tuple(pts[i]), tuple(pts[i + 4]), (0, 200, 255), 2)
+
+
+_SUBPIX_STOP = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
+
+
+def _subpixel(gray: np.ndarray, quad: np.ndarray) -> np.ndarray:
+    side = min(np.linalg.norm(quad[i] - quad[(i + 1) % 4]) for i in range(4))
+    # Half a cell at most (a tag is 8 cells across), so the window never reaches the next corner.
+    win = int(max(2, min(5, side / 16)))
+    pts = quad.astype(np.float32).reshape(-1, 1, 2)
+    return cv2.cornerSubPix(gray, pts, (win, win), (-1, -1), _SUBPIX_STOP).reshape(4, 2).astype(np.float64)
+
+
+def _centre(quad: np.ndarray) -> tuple[float, float]:
+    """Intersection of the diagonals: the projected centre under perspective (the mean is not)."""
+    p0, p1, p2, p3 = quad
+    d1, d2 = p2 - p0, p3 - p1
+    denom = d1[0] * d2[1] - d1[1] * d2[0]
+    if abs(denom) < 1e-9:
+        c = quad.mean(axis=0)
+        return float(c[0]), float(c[1])
+    s = ((p1[0] - p0[0]) * d2[1] - (p1[1] - p0[1]) * d2[0]) / denom
+    c = p0 + s * d1
+    return float(c[0]), float(c[1])
+
+
+def camera_params(camera: Any) -> dict[str, float]:
+    """fx, fy, cx, cy of a scene_markers.Camera, as the detector's params take them."""
+    return {"fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy}
