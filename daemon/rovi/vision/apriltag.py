@@ -1,7 +1,7 @@
 """AprilTags (tag36h11 by default) with OpenCV's aruco module: id, corners, quality, pose.
 
-OpenCV 5.1's ``ArucoDetector`` carries the AprilTag dictionaries and AprilTag-style corner
-refinement, so no extra dependency is needed. It reports a confidence but not the AprilTag
+OpenCV 5.1's ``ArucoDetector`` carries the AprilTag dictionaries, so no extra dependency is
+needed. It reports a confidence but not the AprilTag
 library's hamming distance or decision margin, so both are computed here from the tag's
 cells: ``hamming`` = bits that differ from the id's code (best rotation), and
 ``decision_margin`` = the smallest distance, in grey levels, of a cell's mean from the
@@ -67,9 +67,10 @@ class AprilTagDetector(Detector):
         cx: float | None = None
         cy: float | None = None
         dist: list[float] = field(default_factory=list)
-        refine: str = "apriltag"
-        # aruco's AprilTag refinement finds the most tags but its corners sit half a pixel
-        # off (measured on rendered tags); a cornerSubPix pass brings them to ~0.2 px.
+        # Measured on rendered 640x480 frames: "subpix" 1.3 ms and pose error <= 1.3 %;
+        # aruco's "apriltag" refinement (another quad finder) found the same tags in 85 ms.
+        refine: str = "subpix"
+        # cornerSubPix with a window sized to the tag's cells (aruco's is fixed).
         subpixel: bool = True
         max_hamming: int = 2
         cube: bool = True  # draw a cube on each tag, besides the axes
