@@ -1,0 +1,100 @@
+"""``rovi emulate``: the Python firmware emulator on a pty, controlled by JSON lines on stdin."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import threading
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("emulate", help="run the firmware emulator on a pty",
+                       description="Run the Python firmware emulator on a pty until SIGTERM/SIGINT or "
+                       "a quit command. Prints the pty path (with --json: a JSON line with pty and pid), then "
+                       "answers JSON-lines commands on stdin: state, sonar, perturb, hang, reset, silent, "
+                       "faults, log, quit.")
+    p.add_argument("--json", action="store_true", help="first stdout line is a JSON object with pty and pid")
+    p.add_argument("--link", metavar="PATH", help="also make PATH a symlink to the pty (a stable port name)")
+    p.add_argument("--baud", type=int, default=None, help="accepted for symmetry with rovi sim; a pty has no baud")
+    p.add_argument("--drop", type=float, default=0.0, help="byte drop rate, each way")
+    p.add_argument("--corrupt", type=float, default=0.0, help="byte corruption rate, each way")
+    p.add_argument("--delay-ms", type=float, default=0.0, help="added delay on MCU->host bytes")
+    p.add_argument("--no-sonar", action="store_true", help="emulate a board with no sonar")
+    p.add_argument("--seed", type=int, default=None, help="seed for fault injection")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rovi.link.emulator import Emulator, Faults
+
+    faults = Faults(drop_in=args.drop, corrupt_in=args.corrupt, drop_out=args.drop, corrupt_out=args.corrupt,
+                    delay_ms=args.delay_ms)
+    emu = Emulator(faults=faults, sonar=not args.no_sonar, seed=args.seed, link_path=args.link)
+    pty = emu.start()
+    done = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: done.set())
+    if args.json:
+        print(json.dumps({"pty": pty, "pid": os.getpid(), "backend": "emulator", "link": args.link}), flush=True)
+    else:
+        print(pty, flush=True)
+    threading.Thread(target=_control_loop, args=(emu, done), daemon=True).start()
+    try:
+        done.wait()
+    finally:
+        emu.stop()
+    return 0
+
+
+def _control_loop(emu, done: threading.Event) -> None:
+    for line in sys.stdin:
+        line = line.strip()
+        if not line:
+            continue
+        try:
+            reply = handle(emu, json.loads(line))
+        except (ValueError, KeyError, TypeError, IndexError) as exc:
+            reply = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
+        print(json.dumps(reply), flush=True)
+        if reply.get("quit"):
+            break
+    done.set()  # stdin closed or quit: nobody can control us any more
+
+
+def handle(emu, cmd: dict) -> dict:
+    """One control command → one reply (the same protocol the simavr harness speaks)."""
+    name = cmd["cmd"]
+    if name == "state":
+        return {"ok": True, **emu.state()}
+    if name == "sonar":
+        emu.set_sonar(mm=cmd.get("mm"), present=cmd.get("present"))
+    elif name == "perturb":
+        emu.perturb(int(cmd["wheel"]), int(cmd["ticks"]))
+    elif name == "hang":
+        emu.hang()
+    elif name == "reset":
+        emu.simulate_reset()
+    elif name == "silent":
+        emu.faults.silent = bool(cmd.get("on", True))
+    elif name == "faults":
+        for key in ("drop_in", "corrupt_in", "drop_out", "corrupt_out", "delay_ms"):
+            if key in cmd:
+                setattr(emu.faults, key, float(cmd[key]))
+    elif name == "log":
+        return {"ok": True, "received": [
+            {"t": r.t, "seq": r.seq, "name": r.msg.NAME, "result": r.result, "fields": _fields(r.msg)}
+            for r in list(emu.received)[-int(cmd.get("last", 1000)):]]}
+    elif name == "quit":
+        return {"ok": True, "quit": True}
+    else:
+        return {"ok": False, "error": f"unknown command {name!r}"}
+    return {"ok": True}
+
+
+def _fields(msg) -> dict:
+    import dataclasses
+
+    return json.loads(json.dumps(dataclasses.asdict(msg)))

@@ -1,0 +1,192 @@
+"""The robot API the rest of rovi uses: motors, stop, beep, rgb, servos, sonar rgb, telemetry.
+
+    robot = open_robot("/dev/rovi-mcu")          # or "emulator", "simavr", "socket://host:port"
+    robot.set_motors([120, 120])
+    robot.beep(1900, 200)
+    robot.encoders.msg.wheels                     # latest ENCODERS with its arrival time
+    robot.close()                                 # STOP (acked) then close
+
+Values are checked here, before anything is sent, with plain messages (ValueError); the
+firmware checks them again and refuses out-of-range commands as a whole.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+
+from rovi.errors import FirmwareShutdown
+from rovi.link import messages as m
+from rovi.link.session import LinkStats, Session, Telemetry
+
+EMULATOR, SIMAVR = "emulator", "simavr"
+
+
+def _check_limits(msg) -> None:
+    """The spec's min/max for the message's fields and its list items' fields."""
+    holders = [msg]
+    for name in ("pixels", "servos"):
+        holders += list(getattr(msg, name, ()))
+    for field, (lo, hi) in msg.LIMITS.items():
+        for holder in holders:
+            value = getattr(holder, field, None)
+            if value is not None and ((lo is not None and value < lo) or (hi is not None and value > hi)):
+                raise ValueError(f"{msg.NAME}.{field}: {value} outside {lo}..{hi}")
+
+
+def _byte(value: int, what: str) -> int:
+    if not 0 <= int(value) <= 255:
+        raise ValueError(f"{what}: {value} outside 0..255")
+    return int(value)
+
+
+class Robot:
+    def __init__(self, session: Session, backend=None):
+        self.session = session
+        self._backend = backend  # an emulator or simulator this robot started and must stop
+
+    # ---------------------------------------------------------------- state
+
+    @property
+    def identify(self) -> m.Identify | None:
+        return self.session.identify
+
+    @property
+    def state(self) -> str:
+        return self.session.state
+
+    @property
+    def stats(self) -> LinkStats:
+        return self.session.stats
+
+    @property
+    def encoders(self) -> Telemetry | None:
+        return self.session.telemetry.get("ENCODERS")
+
+    @property
+    def sonar(self) -> Telemetry | None:
+        return self.session.telemetry.get("SONAR")
+
+    @property
+    def status(self) -> Telemetry | None:
+        return self.session.telemetry.get("STATUS")
+
+    @property
+    def backend(self):
+        return self._backend
+
+    def add_listener(self, fn) -> None:
+        self.session.add_listener(fn)
+
+    # ---------------------------------------------------------------- commands
+
+    def set_motors(self, values: Sequence[int], mode: int = m.MotorMode.PWM) -> int | None:
+        """Setpoint per channel (PWM -255..255 or ticks/s). Returns the seq, None if the link is down."""
+        values = tuple(int(v) for v in values)
+        count = self.identify.motors if self.identify else m.MAX_MOTORS
+        if len(values) > count:
+            raise ValueError(f"SET_MOTORS: {len(values)} channels, the board has {count}")
+        limit = m.PWM_MAX if mode == m.MotorMode.PWM else 32767
+        for i, v in enumerate(values):
+            if abs(v) > limit:
+                raise ValueError(f"SET_MOTORS: channel {i} value {v} outside -{limit}..{limit}")
+        self._refuse_in_shutdown()
+        return self.session.send(m.SetMotors(mode=int(mode), values=values))
+
+    def stop(self, latch: bool = False, timeout: float = 0.2) -> bool:
+        """Motors to 0, buzzer off (always accepted). True once the MCU acked it."""
+        return self.session.stop(latch=latch, timeout=timeout)
+
+    def beep(self, freq_hz: int = 1900, on_ms: int = 200, off_ms: int = 10, repeat: int = 1) -> int | None:
+        return self._send(m.Buzzer(freq_hz=int(freq_hz), on_ms=int(on_ms), off_ms=int(off_ms), repeat=int(repeat)))
+
+    def rgb(self, pixels: Iterable[tuple[int, int, int, int]]) -> int | None:
+        items = tuple(m.SetRgbPixel(_byte(i, "index"), _byte(r, "r"), _byte(g, "g"), _byte(b, "b"))
+                      for i, r, g, b in pixels)
+        return self._send(m.SetRgb(pixels=items))
+
+    def servos(self, moves: Iterable[tuple[int, int, int]]) -> int | None:
+        """(id, pulse_us 500..2500, duration_ms) per servo; the MCU interpolates the move."""
+        items = tuple(m.SetServosServo(int(i), int(us), int(ms)) for i, us, ms in moves)
+        return self._send(m.SetServos(servos=items))
+
+    def sonar_rgb(self, mode: int, rgb1: tuple[int, int, int], rgb2: tuple[int, int, int],
+                  cycles: Sequence[int] = (0, 0, 0, 0, 0, 0)) -> int | None:
+        """The sonar's two pixels: mode 0 steady, 1 breathing (cycles per channel, 100 ms units)."""
+        c = [_byte(v, "cycle") for v in cycles]
+        return self._send(m.SonarRgb(mode=int(mode), r1=_byte(rgb1[0], "r1"), g1=_byte(rgb1[1], "g1"),
+                                     b1=_byte(rgb1[2], "b1"), r2=_byte(rgb2[0], "r2"), g2=_byte(rgb2[1], "g2"),
+                                     b2=_byte(rgb2[2], "b2"), cycle_r1=c[0], cycle_g1=c[1], cycle_b1=c[2],
+                                     cycle_r2=c[3], cycle_g2=c[4], cycle_b2=c[5]))
+
+    def set_pid(self, kp: float, ki: float, kd: float, period_ms: int = 20) -> int | None:
+        gains = [round(g * 1000) for g in (kp, ki, kd)]
+        for name, g in zip(("kp", "ki", "kd"), gains):
+            if not 0 <= g <= 0xFFFF:
+                raise ValueError(f"SET_PID.{name}: {g / 1000} outside 0..65.535")
+        return self._send(m.SetPid(kp_milli=gains[0], ki_milli=gains[1], kd_milli=gains[2], period_ms=int(period_ms)))
+
+    def reset_encoders(self, mask: int = 0x0F) -> int | None:
+        return self._send(m.ResetEncoders(mask=_byte(mask, "mask")))
+
+    def ping(self, timeout: float = 0.5) -> float:
+        """Round-trip time in seconds; LinkTimeout when no PONG comes back."""
+        return self.session.ping(timeout)
+
+    def wait_acked(self, seq: int | None, timeout: float = 0.5) -> int | None:
+        """Result code of command seq once acked, None on timeout or when seq is None."""
+        return None if seq is None else self.session.wait_acked(seq, timeout)
+
+    def close(self) -> None:
+        try:
+            self.session.close(send_stop=True)
+        finally:
+            if self._backend is not None:
+                self._backend.stop()
+                self._backend = None
+
+    def __enter__(self) -> "Robot":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ---------------------------------------------------------------- internals
+
+    def _send(self, msg) -> int | None:
+        _check_limits(msg)
+        if isinstance(msg, (m.Buzzer, m.SetRgb, m.SetServos, m.SonarRgb)):
+            self._refuse_in_shutdown()
+        return self.session.send(msg)
+
+    def _refuse_in_shutdown(self) -> None:
+        reason = self.session.shutdown_reason
+        if self.state == "up" and reason != m.ShutdownReason.NONE:
+            raise FirmwareShutdown(int(reason), m.SHUTDOWNREASON_TEXT.get(int(reason), "unknown"))
+
+
+def open_robot(port: str, baud: int | None = None, link_timeout_ms: int = m.LINK_TIMEOUT_MS,
+               encoder_period_ms: int = 20, sonar_period_ms: int = 50, status_period_ms: int = 500,
+               handshake_timeout_s: float = m.HANDSHAKE_TIMEOUT_MS / 1000, reconnect: bool = True) -> Robot:
+    """Connect and handshake. ``port`` is a device, a pyserial URL, ``emulator`` or ``simavr``."""
+    backend = None
+    url = port
+    if port == EMULATOR:
+        from rovi.link.emulator import Emulator
+
+        backend = Emulator()
+        url = backend.start()
+    elif port == SIMAVR:
+        from rovi.link.control import BackendProcess
+
+        backend = BackendProcess.start(SIMAVR, baud=baud)
+        url = backend.pty
+    session = Session(url, baud=baud, link_timeout_ms=link_timeout_ms, encoder_period_ms=encoder_period_ms,
+                      sonar_period_ms=sonar_period_ms, status_period_ms=status_period_ms,
+                      handshake_timeout_s=handshake_timeout_s, reconnect=reconnect)
+    try:
+        session.connect()
+    except BaseException:
+        if backend is not None:
+            backend.stop()
+        raise
+    return Robot(session, backend)

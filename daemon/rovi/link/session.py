@@ -1,0 +1,504 @@
+"""The host side of a link session: handshake, sequence numbers, acks, retransmission, keepalive.
+
+One I/O thread owns reading; writers (callers and the I/O thread) share a lock. The rules are in
+protocol/PROTOCOL.md: every MCU frame's seq is a cumulative ack; unacked frames are resent
+go-back-N after an RFC 6298 timeout; an unsolicited IDENTIFY means the MCU reset and the
+session handshakes again by itself; a vanished port is reopened until it returns.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from rovi.errors import LinkClosed, LinkError, LinkTimeout, SchemaMismatch
+from rovi.link import messages as m
+from rovi.link.framing import DecoderStats, Frame, FrameDecoder, encode_frame
+from rovi.link.transport import Transport
+
+log = logging.getLogger("rovi.link")
+
+UP, CONNECTING, DOWN = "up", "connecting", "down"
+IDLE_PING_S = 0.5  # when nothing else goes out, a PING this often proves the MCU is still there
+REOPEN_S = 0.5  # between attempts to reopen a vanished port
+
+
+def seq_before(a: int, b: int) -> bool:
+    """True when sequence a comes before b (modulo 256, half-window rule)."""
+    return 0 < ((b - a) & 0xFF) <= 128
+
+
+@dataclass(slots=True)
+class Telemetry:
+    """The latest message of one kind and the host's monotonic time when it arrived."""
+
+    msg: object
+    t: float
+
+
+@dataclass
+class LinkStats:
+    state: str = DOWN
+    tx_frames: int = 0
+    tx_bytes: int = 0
+    rx_frames: int = 0
+    rx_bytes: int = 0
+    retransmits: int = 0
+    fast_retransmits: int = 0
+    acked: int = 0
+    refused: int = 0
+    link_failures: int = 0
+    reconnects: int = 0
+    mcu_resets: int = 0
+    srtt_ms: float | None = None
+    rto_ms: float = float(m.RTO_INITIAL_MS)
+    decoder: DecoderStats = field(default_factory=DecoderStats)
+
+
+@dataclass(slots=True)
+class _Pending:
+    seq: int
+    msg: object
+    wire: bytes
+    first_sent: float
+    last_sent: float
+    retries: int = 0
+
+
+class _Rto:
+    """RFC 6298 retransmission timer with this protocol's floor and ceiling (seconds)."""
+
+    def __init__(self):
+        self.srtt: float | None = None
+        self.rttvar = 0.0
+        self.rto = m.RTO_INITIAL_MS / 1000
+
+    def sample(self, rtt: float) -> None:
+        if self.srtt is None:
+            self.srtt, self.rttvar = rtt, rtt / 2
+        else:
+            self.rttvar = 0.75 * self.rttvar + 0.25 * abs(self.srtt - rtt)
+            self.srtt = 0.875 * self.srtt + 0.125 * rtt
+        self.rto = self._clamp(self.srtt + 4 * self.rttvar)
+
+    def backoff(self) -> None:
+        self.rto = self._clamp(self.rto * 2)
+
+    @staticmethod
+    def _clamp(value: float) -> float:
+        return min(max(value, m.RTO_MIN_MS / 1000), m.RTO_MAX_MS / 1000)
+
+
+class Session:
+    def __init__(
+        self,
+        url: str,
+        baud: int | None = None,
+        link_timeout_ms: int = m.LINK_TIMEOUT_MS,
+        encoder_period_ms: int = 20,
+        sonar_period_ms: int = 50,
+        status_period_ms: int = 500,
+        handshake_timeout_s: float = m.HANDSHAKE_TIMEOUT_MS / 1000,
+        reconnect: bool = True,
+    ):
+        if not m.LINK_TIMEOUT_MIN_MS <= link_timeout_ms <= m.LINK_TIMEOUT_MAX_MS:
+            raise ValueError(
+                f"link_timeout_ms {link_timeout_ms} outside {m.LINK_TIMEOUT_MIN_MS}..{m.LINK_TIMEOUT_MAX_MS}"
+            )
+        self.transport = Transport(url, baud)
+        self.hello = m.Hello(
+            protocol_version=m.PROTOCOL_VERSION,
+            schema_hash=m.SCHEMA_HASH,
+            link_timeout_ms=link_timeout_ms,
+            encoder_period_ms=encoder_period_ms,
+            sonar_period_ms=sonar_period_ms,
+            status_period_ms=status_period_ms,
+        )
+        self.handshake_timeout_s = handshake_timeout_s
+        self.reconnect = reconnect
+        self.stats = LinkStats()
+        self.identify: m.Identify | None = None
+        self.telemetry: dict[str, Telemetry] = {}
+        self.shutdown_reason = m.ShutdownReason.BOOT
+        self.last_error: m.Error | None = None
+        self._decoder = FrameDecoder(accept="mcu")
+        self.stats.decoder = self._decoder.stats
+        self._lock = threading.RLock()
+        self._acked = threading.Condition(self._lock)
+        self._pending: list[_Pending] = []
+        self._results: dict[int, int] = {}
+        self._pongs: dict[int, float] = {}
+        self._seq = 0
+        self._rto = _Rto()
+        self._hello_seq = 0
+        self._hello_sent = 0.0
+        self._handshake_deadline: float | None = None
+        self._handshake_done = threading.Event()
+        self._handshake_error: LinkError | None = None
+        self._last_tx = 0.0
+        self._last_rx = 0.0
+        self._last_motors: m.SetMotors | None = None
+        self._last_fast_retransmit = 0.0
+        self._next_reopen = 0.0
+        self._listeners: list[Callable[[str, str], None]] = []
+        self._running = False
+        self._thread: threading.Thread | None = None
+        self._frame_hooks: list[Callable[[Frame, float], None]] = []
+
+    # ------------------------------------------------------------------ public
+
+    @property
+    def state(self) -> str:
+        return self.stats.state
+
+    def add_listener(self, fn: Callable[[str, str], None]) -> None:
+        """fn(event, detail) on link_up, link_down, mcu_reset, shutdown, schema_mismatch."""
+        self._listeners.append(fn)
+
+    def add_frame_hook(self, fn: Callable[[Frame, float], None]) -> None:
+        """fn(frame, t) for every valid MCU frame (used by benchmarks and `rovi link watch`)."""
+        self._frame_hooks.append(fn)
+
+    def connect(self) -> m.Identify:
+        """Open the port and handshake; raise LinkTimeout, SchemaMismatch or LinkError."""
+        self.transport.open()
+        self._running = True
+        self._thread = threading.Thread(target=self._io_loop, name="rovi-link", daemon=True)
+        with self._lock:
+            self._begin_handshake(deadline=time.monotonic() + self.handshake_timeout_s)
+        self._thread.start()
+        if not self._handshake_done.wait(self.handshake_timeout_s + 1.0):
+            self._handshake_error = self._handshake_error or LinkTimeout(
+                f"{self.transport.url}: no IDENTIFY within {self.handshake_timeout_s:.1f} s "
+                "(is the rovi firmware flashed and the baud rate right?)"
+            )
+        if self._handshake_error is not None:
+            error = self._handshake_error
+            self.close(send_stop=False)
+            raise error
+        return self.identify
+
+    def close(self, send_stop: bool = True, timeout: float = 0.2) -> None:
+        if send_stop and self.state == UP:
+            self.stop(timeout=timeout)
+        self._running = False
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=1.0)
+        self.transport.close()
+        self.stats.state = DOWN
+
+    def send(self, msg, reliable: bool = True) -> int | None:
+        """Queue one command; returns its sequence number, or None when the link is not up."""
+        with self._lock:
+            if self.state != UP:
+                return None
+            if reliable and not self._wait_window(len(encode_frame(msg, 0))):
+                return None
+            seq = self._next_seq()
+            wire = encode_frame(msg, seq)
+            now = time.monotonic()
+            if reliable:
+                self._pending.append(_Pending(seq, msg, wire, now, now))
+            if isinstance(msg, m.SetMotors):
+                self._last_motors = msg
+            self._results.pop(seq, None)
+            self._write(wire)
+            return seq
+
+    def wait_acked(self, seq: int, timeout: float) -> int | None:
+        """Block until seq is acked; return its result code (OK when only cumulatively acked)."""
+        deadline = time.monotonic() + timeout
+        with self._acked:
+            while True:
+                if seq in self._results:
+                    return self._results[seq]
+                if not any(p.seq == seq for p in self._pending) and self.state == UP:
+                    return self._results.get(seq, m.Result.OK)
+                left = deadline - time.monotonic()
+                if left <= 0 or self.state != UP:
+                    return None
+                self._acked.wait(left)
+
+    def stop(self, latch: bool = False, timeout: float = 0.2) -> bool:
+        seq = self.send(m.Stop(latch=int(latch)))
+        if seq is None:
+            return False
+        with self._lock:
+            self._last_motors = None
+        return self.wait_acked(seq, timeout) is not None
+
+    def ping(self, timeout: float = 0.5) -> float:
+        nonce = int(time.monotonic_ns() & 0xFFFFFFFF)
+        t0 = time.monotonic()
+        if self.send(m.Ping(nonce=nonce)) is None:
+            raise LinkError(f"{self.transport.url}: link is {self.state}")
+        deadline = t0 + timeout
+        with self._acked:
+            while nonce not in self._pongs:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise LinkTimeout(f"{self.transport.url}: no PONG within {timeout * 1000:.0f} ms")
+                self._acked.wait(left)
+            return self._pongs.pop(nonce) - t0
+
+    # ------------------------------------------------------------------ internals
+
+    def _next_seq(self) -> int:
+        seq = self._seq
+        self._seq = (self._seq + 1) & 0xFF
+        return seq
+
+    def _wait_window(self, size: int) -> bool:
+        deadline = time.monotonic() + 0.5
+        while len(self._pending) >= m.WINDOW or sum(len(p.wire) for p in self._pending) + size > m.RX_BUFFER:
+            left = deadline - time.monotonic()
+            if left <= 0 or self.state != UP:
+                return False
+            self._acked.wait(left)
+        return True
+
+    def _write(self, wire: bytes) -> None:
+        try:
+            self.transport.write(wire)
+        except LinkClosed as exc:
+            self._link_down(str(exc))
+            return
+        self._last_tx = time.monotonic()
+        self.stats.tx_frames += 1
+        self.stats.tx_bytes += len(wire)
+
+    def _emit(self, event: str, detail: str) -> None:
+        for fn in list(self._listeners):
+            try:
+                fn(event, detail)
+            except Exception:  # a listener's bug must not kill the link thread
+                log.exception("link listener failed on %s", event)
+
+    def _begin_handshake(self, deadline: float | None) -> None:
+        self.stats.state = CONNECTING
+        self._pending.clear()
+        self._handshake_deadline = deadline
+        if self._seq == 0xFF:  # an answer seq of 0 would look like the boot IDENTIFY
+            self._seq = 0
+        # Retries reuse one seq: every answer then names the same next seq, and the MCU's
+        # FIFO order guarantees a repeated HELLO is handled before our first command.
+        self._hello_seq = self._next_seq()
+        self._send_hello()
+
+    def _send_hello(self) -> None:
+        self._hello_sent = time.monotonic()
+        self._write(encode_frame(self.hello, self._hello_seq))
+
+    def _link_down(self, reason: str) -> None:
+        with self._lock:
+            if self.state == DOWN:
+                return
+            was_up = self.state == UP
+            self.stats.state = DOWN
+            self.stats.link_failures += 1
+            self._pending.clear()
+            self._last_motors = None
+            self.transport.close()
+            self._next_reopen = time.monotonic() + REOPEN_S
+            self._acked.notify_all()
+        if self._handshake_deadline is not None and not self._handshake_done.is_set():
+            self._handshake_error = LinkError(f"{self.transport.url}: {reason}")
+            self._handshake_done.set()
+            self._running = False
+        log.warning("link down: %s", reason)
+        if was_up or self.identify is not None:
+            self._emit("link_down", reason)
+
+    def _io_loop(self) -> None:
+        while self._running:
+            if not self.transport.is_open:
+                if not self.reconnect or time.monotonic() < self._next_reopen:
+                    time.sleep(0.02)
+                    continue
+                try:
+                    self.transport.open()
+                except LinkClosed:
+                    self._next_reopen = time.monotonic() + REOPEN_S
+                    continue
+                self.stats.reconnects += 1
+                with self._lock:
+                    self._begin_handshake(deadline=None)
+            try:
+                data = self.transport.read(self._read_timeout())
+            except LinkClosed as exc:
+                self._link_down(str(exc))
+                continue
+            except LinkError:
+                continue
+            now = time.monotonic()
+            if data:
+                self.stats.rx_bytes += len(data)
+                for frame in self._decoder.feed(data):
+                    self._on_frame(frame, now)
+            self._service_timers(time.monotonic())
+
+    def _read_timeout(self) -> float:
+        if self._pending:
+            return 0.002
+        return 0.01
+
+    def _on_frame(self, frame: Frame, now: float) -> None:
+        self._last_rx = now
+        self.stats.rx_frames += 1
+        for hook in self._frame_hooks:
+            hook(frame, now)
+        msg = frame.msg
+        if isinstance(msg, m.Identify):
+            self._on_identify(frame, msg)
+            return
+        with self._lock:
+            if self.state != UP:
+                return
+            self._on_cumulative_ack(frame.seq, now)
+            if isinstance(msg, m.Ack):
+                self._on_ack(msg, now)
+            elif isinstance(msg, m.Pong):
+                self._pongs[msg.nonce] = now
+                if len(self._pongs) > 64:
+                    self._pongs.pop(next(iter(self._pongs)))
+            elif isinstance(msg, m.Error):
+                self.last_error = msg
+                log.warning("MCU error: %s (detail %d)", m.ERRORCODE_TEXT.get(msg.code, msg.code), msg.detail)
+            else:
+                self.telemetry[msg.NAME] = Telemetry(msg, now)
+                if isinstance(msg, m.Status):
+                    self._note_shutdown(msg.shutdown_reason)
+            self._acked.notify_all()
+
+    def _on_identify(self, frame: Frame, msg: m.Identify) -> None:
+        with self._lock:
+            answer_seq = (self._hello_seq + 1) & 0xFF
+            answered = self.state == CONNECTING and frame.seq == answer_seq
+            if self.state == UP and frame.seq == answer_seq:
+                return  # a late answer to a repeated HELLO of this session
+            if not answered:
+                if self.state == CONNECTING:
+                    self._send_hello()  # the boot announcement: the board is listening now
+                    return
+                if self.state == UP:
+                    self.stats.mcu_resets += 1
+                    causes = ", ".join(t for v, t in m.RESETCAUSE_TEXT.items() if msg.reset_cause & v) or "unknown"
+                    self._begin_handshake(deadline=None)
+                    detail = f"MCU reset ({causes}); handshaking again"
+                else:
+                    return
+            else:
+                detail = ""
+        if not answered:
+            log.warning("%s", detail)
+            self._emit("mcu_reset", detail)
+            return
+        self._finish_handshake(frame, msg)
+
+    def _finish_handshake(self, frame: Frame, msg: m.Identify) -> None:
+        if msg.protocol_version != m.PROTOCOL_VERSION or msg.schema_hash != m.SCHEMA_HASH:
+            error = SchemaMismatch(
+                f"{self.transport.url}: protocol mismatch: host v{m.PROTOCOL_VERSION} schema "
+                f"{m.SCHEMA_HASH:08x}, firmware {msg.board!r} v{msg.protocol_version} schema "
+                f"{msg.schema_hash:08x}; flash firmware built from the same protocol/spec.yaml"
+            )
+            with self._lock:
+                self.identify = msg
+                self.stats.state = DOWN
+            self.reconnect = False
+            self._handshake_error = error
+            self._handshake_done.set()
+            self._running = False
+            self._emit("schema_mismatch", str(error))
+            return
+        with self._lock:
+            first = self.identify is None
+            self.identify = msg
+            self._seq = frame.seq
+            self.shutdown_reason = m.ShutdownReason.NONE
+            self.stats.state = UP
+            self._handshake_deadline = None
+            self._acked.notify_all()
+        self._handshake_done.set()
+        if not first:
+            log.info("link up again")
+        self._emit("link_up", f"{msg.board} v{msg.fw_major}.{msg.fw_minor}.{msg.fw_patch}")
+
+    def _on_cumulative_ack(self, expected: int, now: float) -> None:
+        keep = []
+        for p in self._pending:
+            if seq_before(p.seq, expected):
+                self.stats.acked += 1
+                if p.retries == 0:  # Karn: only unambiguous samples
+                    self._rto.sample(now - p.first_sent)
+            else:
+                keep.append(p)
+        self._pending = keep
+        self.stats.srtt_ms = None if self._rto.srtt is None else self._rto.srtt * 1000
+        self.stats.rto_ms = self._rto.rto * 1000
+
+    def _on_ack(self, msg: m.Ack, now: float) -> None:
+        self._results[msg.cmd_seq] = msg.result
+        if len(self._results) > 256:
+            self._results.pop(next(iter(self._results)))
+        if msg.result == m.Result.OUT_OF_ORDER:
+            if self._pending and now - self._last_fast_retransmit > self._rto.rto / 2:
+                self._last_fast_retransmit = now
+                self.stats.fast_retransmits += 1
+                self._retransmit_all(now)
+        elif msg.result == m.Result.SHUTDOWN:
+            self.stats.refused += 1
+        elif msg.result not in (m.Result.OK, m.Result.DUPLICATE):
+            self.stats.refused += 1
+            log.warning("MCU refused seq %d: %s", msg.cmd_seq, m.RESULT_TEXT.get(msg.result, msg.result))
+
+    def _note_shutdown(self, reason: int) -> None:
+        if reason != self.shutdown_reason:
+            self.shutdown_reason = m.ShutdownReason(reason) if reason in m.SHUTDOWNREASON_TEXT else reason
+            if reason != m.ShutdownReason.NONE:
+                self._emit("shutdown", m.SHUTDOWNREASON_TEXT.get(reason, f"reason {reason}"))
+
+    def _retransmit_all(self, now: float) -> None:
+        for p in self._pending:
+            p.retries += 1
+            p.last_sent = now
+            self.stats.retransmits += 1
+            self._write(p.wire)
+
+    def _service_timers(self, now: float) -> None:
+        with self._lock:
+            if self.state == CONNECTING:
+                if self._handshake_deadline is not None and now > self._handshake_deadline:
+                    self._handshake_error = LinkTimeout(
+                        f"{self.transport.url}: no IDENTIFY within {self.handshake_timeout_s:.1f} s "
+                        "(is the rovi firmware flashed and the baud rate right?)"
+                    )
+                    self._handshake_done.set()
+                    self._running = False
+                elif now - self._hello_sent > m.HELLO_RETRY_MS / 1000:
+                    self._send_hello()
+                return
+            if self.state != UP:
+                return
+            if self._pending and now - self._pending[0].last_sent > self._rto.rto:
+                if self._pending[0].retries >= m.MAX_RETRIES:
+                    failed = self._pending[0]
+                    reason = f"no ack for {failed.msg.NAME} seq {failed.seq} after {m.MAX_RETRIES} retransmits"
+                else:
+                    self._rto.backoff()
+                    self._retransmit_all(now)
+                    return
+            else:
+                reason = ""
+                if now - self._last_tx > m.KEEPALIVE_MS / 1000 and self._last_motors is not None:
+                    if any(self._last_motors.values):
+                        self.send(self._last_motors)
+                    else:
+                        self._last_motors = None
+                elif now - self._last_tx > IDLE_PING_S:
+                    self.send(m.Ping(nonce=0))
+                return
+        self._link_down(reason)
