@@ -138,8 +138,12 @@ class AprilTagDetector(Detector):
     def _pose(self, quad: np.ndarray) -> TagPose | None:
         if self._camera is None:
             return None
-        ok, rvec, tvec = cv2.solvePnP(self._object, quad, self._camera, self._dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
-        if not ok:
+        for method in (cv2.SOLVEPNP_IPPE_SQUARE, cv2.SOLVEPNP_IPPE, cv2.SOLVEPNP_ITERATIVE):
+            ok, rvec, tvec = cv2.solvePnP(self._object, quad, self._camera, self._dist, flags=method)
+            # OpenCV 5.1's IPPE_SQUARE returns NaN for a tag seen exactly square-on.
+            if ok and np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec)):
+                break
+        else:
             return None
         projected, _ = cv2.projectPoints(self._object, rvec, tvec, self._camera, self._dist)
         error = float(np.sqrt(np.mean(np.sum((projected.reshape(4, 2) - quad) ** 2, axis=1))))
@@ -220,3 +224,37 @@ def _centre(quad: np.ndarray) -> tuple[float, float]:
 def camera_params(camera: Any) -> dict[str, float]:
     """fx, fy, cx, cy of a scene_markers.Camera, as the detector's params take them."""
     return {"fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy}
+
+
+BENCH_POSES = (  # (x, y, z, yaw, pitch, roll): near and far, off-centre, tilted, rolled
+    (0.0, 0.0, 0.5, 0, 0, 0), (-0.15, 0.05, 0.7, 30, 0, 10), (0.1, -0.08, 1.0, -20, 25, 45),
+    (0.05, 0.1, 1.5, 10, -30, -60), (0.0, 0.0, 2.0, 0, 0, 90), (0.2, 0.1, 0.8, -50, 10, 0),
+    (-0.05, 0.02, 0.35, 0, 40, 170),
+)
+
+
+def benchmark_poses(tag_size: float = 0.06, noise_sigma: float = 2.0) -> dict[str, Any]:
+    """Pose and corner error, and time per 640x480 frame, on rendered tags (figures, not a test)."""
+    import time
+
+    from rovi.vision.scene_markers import Camera, Marker, facing_pose, render
+
+    camera = Camera()
+    detector = AprilTagDetector(AprilTagDetector.Params(tag_size=tag_size, **camera_params(camera)))
+    errors, corner_px, times, missed = [], [], [], 0
+    for i, pose in enumerate(BENCH_POSES):
+        frame, (truth,) = render([Marker("apriltag", i, tag_size, *facing_pose(*pose))], camera,
+                                 noise_sigma=noise_sigma, seed=i)
+        start = time.perf_counter()
+        found = detector.detect(frame)
+        times.append((time.perf_counter() - start) * 1000)
+        if len(found) != 1 or found[0].pose is None:
+            missed += 1
+            continue
+        errors.append(100 * float(np.linalg.norm(np.array(found[0].pose.tvec) - truth.tvec)) / truth.distance)
+        corner_px.append(float(np.max(np.linalg.norm(np.array(found[0].corners) - truth.corners, axis=1))))
+    return {
+        "poses": len(BENCH_POSES), "missed": missed,
+        "max_translation_error_pct": round(max(errors), 3), "median_translation_error_pct": round(float(np.median(errors)), 3),
+        "max_corner_error_px": round(max(corner_px), 3), "median_ms": round(float(np.median(times)), 3),
+    }
