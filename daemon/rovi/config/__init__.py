@@ -78,8 +78,8 @@ def from_source(src: Source) -> Config:
             config.detectors = build_detectors(raw_detectors, src.locate)
         except ConfigError as exc:
             ctx.problems.extend(exc.problems)
-    detector_names = set(raw_detectors) if isinstance(raw_detectors, dict) else set()
-    config.behaviours = build_behaviours(data.get("behaviours"), Env(config.robot, config.pid), ctx, detector_names)
+    detectors_raw = raw_detectors if isinstance(raw_detectors, dict) else {}
+    config.behaviours = build_behaviours(data.get("behaviours"), Env(config.robot, config.pid), ctx, detectors_raw)
     if ctx.problems:
         raise ConfigError(ctx.problems)
     return config

@@ -77,6 +77,10 @@ class Behaviour:
     class Params:
         priority: int = opt(TRACKING, lo=0, hi=1000)
 
+    @classmethod
+    def check_detectors(cls, params: Any, detectors: dict[str, Any], ctx, path: tuple) -> None:
+        """Rules across sections (the colour a tracker follows must be one the detector finds)."""
+
     def __init__(self, params: Any, env: Env):
         self.params = params
         self.env = env

@@ -26,7 +26,7 @@ def known_behaviours() -> list[str]:
     return sorted(m.name for m in pkgutil.iter_modules(__path__))
 
 
-def build_behaviours(section: Any, env: Env, ctx: Context, detectors: set[str],
+def build_behaviours(section: Any, env: Env, ctx: Context, detectors: dict[str, Any],
                      path: tuple = ("behaviours",)) -> list[Behaviour]:
     """Instances in config order; problems (unknown names, bad params, missing detectors) go to ctx."""
     if section is None:
@@ -45,8 +45,10 @@ def build_behaviours(section: Any, env: Env, ctx: Context, detectors: set[str],
         params = build(cls.Params, values, key, ctx)
         if is_invalid(params):
             continue
-        for needed in cls.needs_detectors:
-            if needed not in detectors:
-                ctx.problem(key, f"needs the '{needed}' detector under detectors:")
+        missing = [n for n in cls.needs_detectors if n not in detectors]
+        for needed in missing:
+            ctx.problem(key, f"needs the '{needed}' detector under detectors:")
+        if not missing:
+            cls.check_detectors(params, detectors, ctx, key)
         out.append(cls(params, env))
     return out

@@ -38,6 +38,13 @@ class ColorTrack(Behaviour):
         forward_mps: float = opt(0.0, lo=-5.0, hi=5.0, doc="drive toward the blob at this speed while turning")
         near_area: float = opt(0.25, lo=0.0, hi=1.0, doc="fraction of the frame: closer than this, stop driving")
 
+    @classmethod
+    def check_detectors(cls, params, detectors, ctx, path) -> None:
+        section = detectors.get("color") or {}
+        colors = section.get("colors", ["red", "green", "blue"]) if isinstance(section, dict) else []
+        if isinstance(colors, list) and params.color not in colors:
+            ctx.problem(path + ("color",), f"{params.color!r} is not among detectors.color.colors {colors}")
+
     def __init__(self, params, env):
         super().__init__(params, env)
         self.pid = Pid(env.pid.heading)
@@ -48,7 +55,8 @@ class ColorTrack(Behaviour):
         self._last_t = None
 
     def propose(self, p: Perception) -> Proposal | None:
-        blobs = [d for d in p.by("color", self.params.color) if d.center is not None and blob_size(d) >= self.params.min_area]
+        blobs = [d for d in p.by("color", self.params.color)
+                 if getattr(d, "kind", "blob") == "blob" and d.center is not None and blob_size(d) >= self.params.min_area]
         if not p.vision_ok or not blobs or p.frame_size is None:
             self.reset()
             return None

@@ -1,0 +1,123 @@
+"""The capture thread and the latest-frame slot it fills.
+
+The slot holds one frame: a frame not taken before the next arrives is stale, dropped and
+counted, so the pipeline always works on the newest image instead of a queue of old ones.
+A lost camera is reported through the slot at once (waking the pipeline so it can stop the
+motors), then reopened with exponential backoff until it comes back.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import Callable
+
+from rovi.capture import Frame, FrameSource
+from rovi.config.schema import CameraConfig
+from rovi.errors import CaptureError
+
+log = logging.getLogger("rovi.capture")
+
+
+class LatestSlot:
+    def __init__(self):
+        self._cond = threading.Condition()
+        self._frame: Frame | None = None
+        self._version = 0  # bumps on every frame and camera state change, so waiters wake
+        self.camera_ok = False
+        self.frames = 0
+        self.dropped = 0
+
+    def put(self, frame: Frame) -> None:
+        with self._cond:
+            if self._frame is not None:
+                self.dropped += 1
+            self._frame = frame
+            self.frames += 1
+            self.camera_ok = True
+            self._version += 1
+            self._cond.notify_all()
+
+    def set_camera(self, ok: bool) -> None:
+        with self._cond:
+            self.camera_ok = ok
+            if not ok:
+                self._frame = None
+            self._version += 1
+            self._cond.notify_all()
+
+    def take(self, timeout: float) -> Frame | None:
+        """The newest frame, waiting up to ``timeout``; None on timeout or a camera state change."""
+        with self._cond:
+            if self._frame is None:
+                version = self._version
+                self._cond.wait_for(lambda: self._version != version, timeout)
+            frame, self._frame = self._frame, None
+            return frame
+
+    def wake(self) -> None:
+        with self._cond:
+            self._version += 1
+            self._cond.notify_all()
+
+
+class CaptureThread(threading.Thread):
+    def __init__(self, source: FrameSource, slot: LatestSlot, cfg: CameraConfig,
+                 on_event: Callable[[str, str], None] = lambda event, detail: None):
+        super().__init__(name="capture", daemon=True)
+        self.source = source
+        self.slot = slot
+        self.cfg = cfg
+        self.on_event = on_event
+        self._halt = threading.Event()
+        self._opened = False
+        self._seq = 0
+        self.reopens = 0
+        self.first_open = threading.Event()  # set once the camera delivered its first frame
+
+    def open_now(self) -> None:
+        """Open on the caller's thread (start-up: READY only after the camera works)."""
+        self.source.open()
+        self._opened = True
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._halt.set()
+        self.join(timeout)
+        self.source.close()
+
+    def run(self) -> None:
+        delay = self.cfg.retry_initial_s
+        lost = False
+        while not self._halt.is_set():
+            if not self._opened:
+                try:
+                    self.source.open()
+                    self._opened = True
+                except CaptureError as exc:
+                    log.debug("camera reopen failed: %s (next try in %.1f s)", exc, delay)
+                    self._halt.wait(delay)
+                    delay = min(delay * 2, self.cfg.retry_max_s)
+                    continue
+            try:
+                image = self.source.read()
+            except CaptureError as exc:
+                self._opened = False
+                self.source.close()
+                self.slot.set_camera(False)
+                if not lost:
+                    lost = True
+                    self.on_event("camera_lost", str(exc))
+                # Wait before reopening even when open() succeeds, or a source that opens but never
+                # delivers would spin.
+                self._halt.wait(delay)
+                delay = min(delay * 2, self.cfg.retry_max_s)
+                continue
+            self._seq += 1
+            self.slot.put(Frame(image, time.monotonic(), self._seq))
+            self.first_open.set()
+            if lost:
+                lost = False
+                self.reopens += 1
+                delay = self.cfg.retry_initial_s
+                self.on_event("camera_back", self.source.describe())

@@ -1,0 +1,22 @@
+"""``rovi check -c FILE``: validate a config and exit (0 valid, 2 with every problem listed)."""
+
+from __future__ import annotations
+
+import argparse
+
+from rovi.config import DEFAULT_PATH
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("check", help="validate a config file (opens nothing)")
+    parser.add_argument("-c", "--config", default=DEFAULT_PATH, help=f"config file (default {DEFAULT_PATH})")
+    parser.set_defaults(func=_check)
+
+
+def _check(args: argparse.Namespace) -> int:
+    from rovi.config import load_config
+
+    config = load_config(args.config)  # ConfigError -> exit 2 with every problem (rovi.cli.main)
+    print(f"{args.config}: ok ({len(config.detectors)} detectors, {len(config.behaviours)} behaviours, "
+          f"camera {config.camera.source}, link {config.link.port})")
+    return 0

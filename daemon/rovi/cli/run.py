@@ -1,0 +1,52 @@
+"""``rovi run``: the daemon. ``-c FILE`` for a robot, ``--demo`` for the no-hardware demo.
+
+The config is validated completely before anything is opened: a bad file exits 2 without
+touching the camera or sending a byte to the link.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from rovi.config import DEFAULT_PATH
+
+DEMO_SECONDS = 8.0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("run", help="run the daemon (systemd: Type=notify)")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("-c", "--config", default=None, help=f"config file (default {DEFAULT_PATH})")
+    source.add_argument("--demo", action="store_true",
+                        help="run the shipped demo config (synthetic camera, built-in emulator) and exit")
+    parser.add_argument("--duration", type=float, default=None,
+                        help=f"stop after this many seconds (default: forever; --demo: {DEMO_SECONDS:g})")
+    parser.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from rovi.config import load_config
+    from rovi.resources import data_path
+    from rovi.service import logs
+    from rovi.service.daemon import Daemon
+
+    path = str(data_path("examples", "demo.yaml")) if args.demo else (args.config or DEFAULT_PATH)
+    config = load_config(path)
+    duration = args.duration if args.duration is not None else (DEMO_SECONDS if args.demo else None)
+    if duration is not None and duration <= 0:
+        print("rovi run: --duration must be > 0", file=sys.stderr)
+        return 2
+    logs.setup(config.logging.level, "stderr" if args.demo else config.logging.target)
+    daemon = Daemon(config)
+    daemon.install_signal_handlers()
+    daemon.start()
+    status = daemon.run(duration=duration)
+    if args.demo:
+        s = daemon.stats.summary(daemon.slot.dropped, reset_rate=False)
+        moves = daemon.robot.stats.tx_frames if daemon.robot else 0
+        print(json.dumps({"frames": s.frames, "dropped": s.dropped, "latency_p50_ms": s.p50_ms,
+                          "latency_p99_ms": s.p99_ms, "overhead_ms": s.overhead_ms, "link_tx_frames": moves,
+                          "stopped": daemon.exit_reason}))
+    return status

@@ -1,0 +1,1 @@
+"""The daemon as a service: wiring of the rooms, systemd notification, logging and stats."""

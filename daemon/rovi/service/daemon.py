@@ -1,0 +1,216 @@
+"""The daemon: wiring of capture, pool, behaviours, arbiter and link, and its life as a service.
+
+Start-up order makes "READY" mean something: config is already valid, then the camera opens,
+then the link handshakes, and only then READY=1. While running, the main thread pings the
+systemd watchdog only when the pipeline made progress since the last ping, publishes STATUS=,
+writes a stats line every ``stats.interval_s``, and logs each state change once. SIGTERM/SIGINT
+send STOP (waiting for its ack), close the camera and return 0.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+import time
+from typing import Callable
+
+from rovi.capture import open_source
+from rovi.capture.thread import CaptureThread, LatestSlot
+from rovi.config import Config
+from rovi.errors import CaptureError, RoviError
+from rovi.motion.arbiter import Arbiter
+from rovi.motion.kinematics import make_kinematics
+from rovi.motion.odometry import Odometry
+from rovi.service.actuator import Actuator
+from rovi.service.logs import event
+from rovi.service.notify import Notifier
+from rovi.service.pipeline import Pipeline
+from rovi.service.stats import PipelineStats, Summary
+from rovi.vision.pool import DetectorPool
+
+log = logging.getLogger("rovi.daemon")
+
+STALL_TICKS = 10  # the pipeline missed this many tick periods: stalled, so stop the motors
+
+
+def default_robot_factory(link):
+    from rovi.link.robot import open_robot
+
+    return open_robot(link.port, baud=link.baud, link_timeout_ms=link.link_timeout_ms,
+                      encoder_period_ms=link.encoder_period_ms, sonar_period_ms=link.sonar_period_ms,
+                      status_period_ms=link.status_period_ms, handshake_timeout_s=link.handshake_timeout_s)
+
+
+class Daemon:
+    def __init__(self, config: Config, notifier: Notifier | None = None,
+                 robot_factory: Callable = default_robot_factory, source=None):
+        self.config = config
+        self.notifier = notifier or Notifier()
+        self.robot_factory = robot_factory
+        self.source = source or open_source(config.camera)
+        self.slot = LatestSlot()
+        self.stats = PipelineStats()
+        self.robot = None
+        self.capture: CaptureThread | None = None
+        self.pipeline: Pipeline | None = None
+        self.pool: DetectorPool | None = None
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self.camera_state = "starting"
+        self.link_state = "down"
+        self.exit_reason = ""
+
+    # ------------------------------------------------------------------ start
+
+    def start(self) -> None:
+        cfg = self.config
+        event(log, "starting", "rovi starting: config %s, camera %s, link %s", cfg.source,
+              self.source.describe(), cfg.link.port)
+        self.capture = CaptureThread(self.source, self.slot, cfg.camera, self._on_camera_event)
+        try:
+            self.capture.open_now()
+        except CaptureError as exc:
+            raise RoviError(f"camera: {exc}") from exc
+        self.camera_state = "ok"
+        try:
+            self.robot = self.robot_factory(cfg.link)
+        except BaseException:
+            self.source.close()
+            raise
+        self.link_state = self.robot.state
+        ident = self.robot.identify
+        channels = ident.motors if ident is not None else 4
+        if max(cfg.robot.motor_map) >= channels:
+            self.robot.close()
+            self.source.close()
+            raise RoviError(f"robot.motor_map uses channel {max(cfg.robot.motor_map)}, the board has {channels} motors")
+        event(log, "link_up", "link up: %s on %s", getattr(ident, "board", "?"), cfg.link.port, link=self.link_state)
+        self.robot.add_listener(self._on_link_event)
+        if cfg.pid.motor_mode == "ticks":
+            w = cfg.pid.wheel
+            self.robot.set_pid(w.kp, w.ki, w.kd, w.period_ms)
+        kinematics = make_kinematics(cfg.robot)
+        self.actuator = Actuator(self.robot, cfg.robot, cfg.pid)
+        self.pool = DetectorPool(cfg.detectors, cfg.workers)
+        self.pipeline = Pipeline(self.slot, self.pool, cfg.behaviours, Arbiter(cfg.robot, cfg.pid, channels, kinematics),
+                                 self.actuator, self.stats, cfg.pipeline, Odometry(kinematics))
+        self.capture.start()
+        self.pipeline.start()
+        self.notifier.notify(READY=1, STATUS=self.status_text())
+        event(log, "ready", "ready: %d detectors (%s), %d behaviours (%s), %d workers", len(cfg.detectors),
+              ", ".join(d.name for d in cfg.detectors) or "none", len(cfg.behaviours),
+              ", ".join(b.name for b in cfg.behaviours) or "none", self.pool.workers)
+
+    # ------------------------------------------------------------------ events
+
+    def _on_camera_event(self, name: str, detail: str) -> None:
+        with self._lock:
+            self.camera_state = "lost" if name == "camera_lost" else "ok"
+        if name == "camera_lost":
+            event(log, name, "camera lost: %s; motors stopped, reopening with backoff", detail, level=logging.WARNING)
+        else:
+            event(log, name, "camera back: %s", detail)
+
+    def _on_link_event(self, name: str, detail: str) -> None:
+        with self._lock:
+            self.link_state = self.robot.state if self.robot else "down"
+        level = logging.INFO if name == "link_up" else logging.WARNING
+        text = {"link_up": "link up: %s", "link_down": "link down: %s; reconnecting",
+                "mcu_reset": "MCU reset: %s", "shutdown": "firmware shutdown: %s",
+                "schema_mismatch": "%s"}.get(name, name + ": %s")
+        event(log, name, text, detail, level=level, rovi_link=self.link_state)
+
+    # ------------------------------------------------------------------ run
+
+    def request_stop(self, reason: str = "requested") -> None:
+        self.exit_reason = self.exit_reason or reason
+        self._stop.set()
+
+    def install_signal_handlers(self) -> None:
+        def handler(signum, frame):
+            self.request_stop(signal.Signals(signum).name)
+
+        signal.signal(signal.SIGTERM, handler)
+        signal.signal(signal.SIGINT, handler)
+
+    def status_text(self, summary: Summary | None = None) -> str:
+        s = summary or self.stats.summary(self.slot.dropped, reset_rate=False)
+        link = self.robot.state if self.robot else "down"
+        state = "degraded (camera lost)" if self.camera_state == "lost" else ("running" if link == "up" else "degraded (link " + link + ")")
+        return f"{state}; {s.fps:.1f} fps, latency p50 {s.p50_ms:.1f} ms p99 {s.p99_ms:.1f} ms; link {link}"
+
+    def run(self, duration: float | None = None, on_stats: Callable[[Summary], None] | None = None) -> int:
+        """Serve until a signal, ``request_stop`` or ``duration`` seconds; always ends with STOP."""
+        try:
+            self._serve(duration, on_stats)
+        finally:
+            self.shutdown()
+        return 0
+
+    def _serve(self, duration, on_stats) -> None:
+        cfg = self.config
+        start = time.monotonic()
+        watchdog = self.notifier.watchdog_s
+        period = min(0.5, watchdog / 2 if watchdog else 0.5, cfg.stats.interval_s)
+        next_stats = start + cfg.stats.interval_s
+        last_ticks, last_progress, stalled = self.stats.ticks, start, False
+        stall_s = max(STALL_TICKS / cfg.pipeline.tick_hz, 0.5)
+        while not self._stop.wait(period):
+            now = time.monotonic()
+            if duration is not None and now - start >= duration:
+                self.request_stop("duration")
+                break
+            ticks = self.stats.ticks
+            if ticks != last_ticks and self.pipeline.is_alive():
+                last_ticks, last_progress = ticks, now
+                if stalled:
+                    stalled = False
+                    event(log, "pipeline_resumed", "pipeline making progress again")
+                if watchdog:
+                    self.notifier.notify(WATCHDOG=1)
+            elif not stalled and now - last_progress > stall_s:
+                stalled = True  # no WATCHDOG=1 from now on: systemd restarts us if this lasts
+                event(log, "pipeline_stalled", "pipeline stalled for %.1f s; motors stopped", now - last_progress,
+                      level=logging.ERROR)
+                self.actuator.stop()
+            summary = None
+            if now >= next_stats:
+                next_stats = now + cfg.stats.interval_s
+                summary = self.stats.summary(self.slot.dropped)
+                self._log_stats(summary)
+                if on_stats is not None:
+                    on_stats(summary)
+            self.notifier.notify(STATUS=self.status_text(summary))
+
+    def _log_stats(self, s: Summary) -> None:
+        link = self.robot.state if self.robot else "down"
+        decision = self.pipeline.decision if self.pipeline else None
+        motors = list(decision.motors) if decision else []
+        lstats = self.robot.stats if self.robot else None
+        retrans = lstats.retransmits if lstats else 0
+        event(log, "stats", "stats: %.1f fps, %d frames, %d dropped, latency p50 %.2f ms p99 %.2f ms, overhead %.2f ms, "
+              "link %s (%d retransmits), camera %s, motors %s (%s)", s.fps, s.frames, s.dropped, s.p50_ms, s.p99_ms,
+              s.overhead_ms, link, retrans, self.camera_state, motors, decision.source if decision else "none",
+              rovi_fps=f"{s.fps:.2f}", rovi_latency_p99_ms=f"{s.p99_ms:.2f}", rovi_link=link)
+
+    # ------------------------------------------------------------------ stop
+
+    def shutdown(self) -> None:
+        self.notifier.notify(STOPPING=1, STATUS="stopping")
+        if self.pipeline is not None:
+            self.pipeline.stop()  # no motor command may follow the STOP
+        acked = False
+        if self.robot is not None:
+            acked = self.actuator.stop(timeout=0.2)
+        if self.capture is not None:
+            self.capture.stop()
+        else:
+            self.source.close()
+        if self.pool is not None:
+            self.pool.close()
+        if self.robot is not None:
+            self.robot.close()
+        event(log, "stopped", "stopped (%s): STOP %s, camera closed", self.exit_reason or "exit",
+              "acked" if acked else "NOT acked")
+        self.notifier.close()

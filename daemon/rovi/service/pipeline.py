@@ -1,0 +1,126 @@
+"""The pipeline thread: newest frame -> detector pool -> behaviours -> arbiter -> link.
+
+It also runs when no frame comes (every ``1/tick_hz``), so the robot stops within one tick of
+the camera going away, and the motor command doubles as the link keepalive.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+
+from rovi.capture import Frame
+from rovi.capture.thread import LatestSlot
+from rovi.config.schema import PipelineConfig
+from rovi.motion.arbiter import Arbiter, Decision
+from rovi.motion.behaviour import Behaviour, Perception, Proposal
+from rovi.motion.odometry import Odometry
+from rovi.service.actuator import Actuator
+from rovi.service.stats import PipelineStats
+from rovi.vision.base import Detection
+from rovi.vision.pool import DetectorPool
+
+log = logging.getLogger("rovi.pipeline")
+
+SENSOR_MAX_AGE_S = 0.5  # sonar/encoder readings older than this are not trusted
+
+
+@dataclass(frozen=True, slots=True)
+class FrameResult:
+    """One frame's merged detections, stamped with the frame's capture time."""
+
+    seq: int
+    t: float
+    size: tuple[int, int]
+    detections: tuple[Detection, ...]
+
+
+class Pipeline(threading.Thread):
+    def __init__(self, slot: LatestSlot, pool: DetectorPool, behaviours: list[Behaviour], arbiter: Arbiter,
+                 actuator: Actuator, stats: PipelineStats, cfg: PipelineConfig, odometry: Odometry | None = None):
+        super().__init__(name="pipeline", daemon=True)
+        self.slot, self.pool, self.behaviours, self.arbiter = slot, pool, behaviours, arbiter
+        self.actuator, self.stats, self.cfg, self.odometry = actuator, stats, cfg, odometry
+        self._halt = threading.Event()
+        self.latest: FrameResult | None = None
+        self.decision: Decision | None = None
+        self._broken: set[str] = set()
+        self._camera_ok = True
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._halt.set()
+        self.slot.wake()
+        self.join(timeout)
+
+    def run(self) -> None:
+        period = 1.0 / self.cfg.tick_hz
+        while not self._halt.is_set():
+            frame = self.slot.take(timeout=period)
+            if self._halt.is_set():
+                break
+            self.step(frame)
+
+    def step(self, frame: Frame | None) -> Decision:
+        """One decision; with a frame, its detections first. Public so the benchmark can drive it."""
+        stages: dict[str, float] = {}
+        t0 = time.monotonic()
+        if frame is not None:
+            stages["wait"] = (t0 - frame.t) * 1000
+            result = self.pool.run(frame.image)
+            height, width = frame.image.shape[:2]
+            self.latest = FrameResult(frame.seq, frame.t, (width, height), tuple(result.detections))
+            stages["detect"] = sum(result.detect_ms.values()) if self.pool.workers == 1 else (time.monotonic() - t0) * 1000
+        t1 = time.monotonic()
+        camera_ok = self.slot.camera_ok
+        if camera_ok != self._camera_ok:
+            self._camera_ok = camera_ok
+            for b in self.behaviours:
+                b.reset()
+        perception = self._perceive(t1, camera_ok)
+        if camera_ok:
+            decision = self.arbiter.decide([self._propose(b, perception) for b in self.behaviours], t1)
+        else:
+            decision = self.arbiter.stop_now()  # camera lost: degraded, motors stopped
+        t2 = time.monotonic()
+        self.actuator.apply(decision)
+        t3 = time.monotonic()
+        self.decision = decision
+        self.stats.tick()
+        if frame is not None:
+            stages["decide"] = (t2 - t1) * 1000
+            stages["send"] = (t3 - t2) * 1000
+            stages["total"] = (t3 - frame.t) * 1000
+            self.stats.record(stages)
+        return decision
+
+    def _propose(self, behaviour: Behaviour, perception: Perception) -> Proposal | None:
+        try:
+            return behaviour.propose(perception)
+        except Exception:  # a broken behaviour says nothing; the others (safety stop) still decide
+            if behaviour.name not in self._broken:
+                self._broken.add(behaviour.name)
+                log.exception("behaviour %s failed; ignoring it until it works again", behaviour.name,
+                              extra={"ROVI_EVENT": "behaviour_error"})
+            return None
+
+    def _perceive(self, now: float, camera_ok: bool) -> Perception:
+        latest = self.latest
+        fresh = camera_ok and latest is not None and now - latest.t <= self.cfg.stale_s
+        robot = self.actuator.robot
+        sonar_mm = None
+        sonar = robot.sonar
+        if sonar is not None and now - sonar.t <= SENSOR_MAX_AGE_S and getattr(sonar.msg, "status", 0) == 0:
+            sonar_mm = sonar.msg.mm
+        pose = None
+        if self.odometry is not None:
+            enc = robot.encoders
+            if enc is not None and now - enc.t <= SENSOR_MAX_AGE_S:
+                pose = self.odometry.update(self.actuator.wheel_counts(enc.msg))
+            else:
+                pose = self.odometry.pose
+        kwargs = {"pose": pose} if pose is not None else {}
+        return Perception(t=now, frame_t=latest.t if latest else None, frame_size=latest.size if latest else None,
+                          detections=latest.detections if fresh else (), vision_ok=fresh, sonar_mm=sonar_mm,
+                          link_up=robot.state == "up", **kwargs)
