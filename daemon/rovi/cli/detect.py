@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
 def detector_section(config: str | None, names: str | None) -> tuple[dict[str, Any], Any]:
     """The ``detectors:`` mapping to build, and the ``locate`` for its error messages."""
-    from rovi import yamlmarks
+    from rovi.config.loader import load_file
     from rovi.vision.base import known_detectors
 
     wanted = None
@@ -59,7 +59,11 @@ def detector_section(config: str | None, names: str | None) -> tuple[dict[str, A
             raise ConfigError("--detectors: give at least one detector name")
     if config is None:
         return {n: {} for n in (wanted or _available(known_detectors()))}, lambda key: "--detectors"
-    data, locate = yamlmarks.load(config)
+    # Only the detectors: section matters here; the daemon's other sections are ignored.
+    source = load_file(config)
+    if source.problems:
+        raise ConfigError(source.problems)
+    data, locate = source.data, source.locate
     if not isinstance(data, dict) or "detectors" not in data:
         raise ConfigError(f"{locate(())}: detectors: missing (the config needs a detectors: mapping)")
     section = data["detectors"]

@@ -81,14 +81,14 @@ class AprilTagDetector(Detector):
             if self.refine not in _REFINE:
                 raise ValueError(f"refine: {self.refine!r} is not one of {', '.join(_REFINE)}")
             if not self.tag_size > 0:
-                raise ValueError("tag_size must be positive (metres)")
+                raise ValueError("tag_size: must be positive (metres)")
             given = [v is not None for v in (self.fx, self.fy, self.cx, self.cy)]
             if any(given) and not all(given):
                 raise ValueError("give all of fx, fy, cx, cy (pixels) or none of them")
             if self.fx is not None and not (self.fx > 0 and self.fy > 0):
-                raise ValueError("fx and fy must be positive")
+                raise ValueError("fx: fx and fy must be positive")
             if len(self.dist) not in (0, 4, 5, 8, 12, 14):
-                raise ValueError("dist takes 4, 5, 8, 12 or 14 coefficients")
+                raise ValueError("dist: takes 4, 5, 8, 12 or 14 coefficients")
 
     def __init__(self, params: "AprilTagDetector.Params | None" = None):
         super().__init__(params)

@@ -144,9 +144,9 @@ class QRDetector(Detector):
             if unknown or not self.passes:
                 raise ValueError(f"passes: unknown {unknown or 'empty list'} (known: {', '.join(PASS_NAMES)})")
             if not 0 < self.white_threshold < 255:
-                raise ValueError("white_threshold must be between 1 and 254")
+                raise ValueError("white_threshold: must be between 1 and 254")
             if self.max_codes < 1:
-                raise ValueError("max_codes must be at least 1")
+                raise ValueError("max_codes: must be at least 1")
 
     def __init__(self, params: "QRDetector.Params | None" = None):
         super().__init__(params)
