@@ -19,10 +19,18 @@ test: deps
 	$(MAKE) -C firmware/sim
 	$(PYTEST) -q
 
+# rovi in its own venv (/opt/rovi), linked to the unit's ExecStart path; a config already there is kept.
 install: deps
+	[ -x /opt/rovi/bin/python ] || python3 -m venv /opt/rovi
+	/opt/rovi/bin/python -m pip install -q .
+	ln -sf /opt/rovi/bin/rovi /usr/local/bin/rovi
+	getent group i2c >/dev/null || groupadd --system i2c
 	install -D -m 0644 systemd/rovi.service /etc/systemd/system/rovi.service
 	install -D -m 0644 systemd/99-rovi.rules /etc/udev/rules.d/99-rovi.rules
 	[ -f /etc/rovi/rovi.yaml ] || install -D -m 0644 examples/turbopi.yaml /etc/rovi/rovi.yaml
+	/usr/local/bin/rovi check -c /etc/rovi/rovi.yaml
+	-udevadm control --reload-rules && udevadm trigger --subsystem-match=tty
+	-systemctl daemon-reload
 
 clean:
 	rm -rf $(VENV) build *.egg-info
