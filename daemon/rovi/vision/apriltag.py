@@ -76,19 +76,21 @@ class AprilTagDetector(Detector):
         cube: bool = True  # draw a cube on each tag, besides the axes
 
         def __post_init__(self):
-            if self.family not in APRILTAG_DICTS:
+            if not isinstance(self.family, str) or self.family not in APRILTAG_DICTS:
                 raise ValueError(f"family: {self.family!r} is not one of {', '.join(APRILTAG_DICTS)}")
-            if self.refine not in _REFINE:
+            if not isinstance(self.refine, str) or self.refine not in _REFINE:
                 raise ValueError(f"refine: {self.refine!r} is not one of {', '.join(_REFINE)}")
+            if not isinstance(self.dist, list) or len(self.dist) not in (0, 4, 5, 8, 12, 14):
+                raise ValueError("dist: takes a list of 4, 5, 8, 12 or 14 coefficients")
+            camera = [v for v in (self.fx, self.fy, self.cx, self.cy) if v is not None]
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in [self.tag_size, *camera, *self.dist]):
+                raise ValueError("tag_size, fx, fy, cx, cy and dist take numbers")
             if not self.tag_size > 0:
                 raise ValueError("tag_size: must be positive (metres)")
-            given = [v is not None for v in (self.fx, self.fy, self.cx, self.cy)]
-            if any(given) and not all(given):
+            if 0 < len(camera) < 4:
                 raise ValueError("give all of fx, fy, cx, cy (pixels) or none of them")
-            if self.fx is not None and not (self.fx > 0 and self.fy > 0):
+            if camera and not (self.fx > 0 and self.fy > 0):
                 raise ValueError("fx: fx and fy must be positive")
-            if len(self.dist) not in (0, 4, 5, 8, 12, 14):
-                raise ValueError("dist: takes 4, 5, 8, 12 or 14 coefficients")
 
     def __init__(self, params: "AprilTagDetector.Params | None" = None):
         super().__init__(params)

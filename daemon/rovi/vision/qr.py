@@ -140,13 +140,15 @@ class QRDetector(Detector):
         max_codes: int = 16
 
         def __post_init__(self):
+            if not isinstance(self.passes, list) or not self.passes:
+                raise ValueError(f"passes: expected a list of pass names (known: {', '.join(PASS_NAMES)})")
             unknown = [p for p in self.passes if p not in PASS_NAMES]
-            if unknown or not self.passes:
-                raise ValueError(f"passes: unknown {unknown or 'empty list'} (known: {', '.join(PASS_NAMES)})")
-            if not 0 < self.white_threshold < 255:
-                raise ValueError("white_threshold: must be between 1 and 254")
-            if self.max_codes < 1:
-                raise ValueError("max_codes: must be at least 1")
+            if unknown:
+                raise ValueError(f"passes: unknown {unknown} (known: {', '.join(PASS_NAMES)})")
+            if not _whole(self.white_threshold) or not 0 < self.white_threshold < 255:
+                raise ValueError("white_threshold: must be a whole number between 1 and 254")
+            if not _whole(self.max_codes) or self.max_codes < 1:
+                raise ValueError("max_codes: must be a whole number, at least 1")
 
     def __init__(self, params: "QRDetector.Params | None" = None):
         super().__init__(params)
@@ -175,6 +177,10 @@ class QRDetector(Detector):
             cv2.putText(out, printable(det.label, 40), (int(x), max(12, int(y) - 6)),
                         cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 255), 1, cv2.LINE_AA)
         return out
+
+
+def _whole(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
 def printable(text: str, limit: int = 80) -> str:
