@@ -1,0 +1,41 @@
+# make -C firmware            build the ELF (build/rovi.elf), check the flash/RAM budget, then
+#                              build and run the host tests and a bounded libFuzzer run
+# make -C firmware elf        only the ELF and its budget check
+# make -C firmware check      only the host tests and the fuzz run
+# make -C firmware upload PORT=/dev/ttyACM0
+.PHONY: all elf check host-test fuzz upload clean
+
+ELF        := build/rovi.elf
+HEX        := build/rovi.hex
+# Budget of issue 3: 32 KB of the Mega's 256 KB flash, 4 KB of its 8 KB RAM.
+FLASH_MAX  := 32768
+RAM_MAX    := 4096
+SKETCH     := $(wildcard rovi/*.ino rovi/*.cpp rovi/*.h)
+FUZZ_SECONDS ?= 30
+
+all: elf check
+
+elf: $(ELF)
+	@./tools/budget.sh $(ELF) $(FLASH_MAX) $(RAM_MAX)
+
+$(ELF): $(SKETCH) avr.mk
+	$(MAKE) -C rovi -f ../avr.mk --no-print-directory >build.log 2>&1 || { cat build.log; rm -f build.log; exit 1; }
+	@rm -f build.log
+	cp build/avr/rovi.elf $(ELF)
+	cp build/avr/rovi.hex $(HEX)
+
+check: host-test fuzz
+
+host-test:
+	$(MAKE) -C host test --no-print-directory
+
+fuzz:
+	$(MAKE) -C host fuzz FUZZ_SECONDS=$(FUZZ_SECONDS) --no-print-directory
+
+upload: $(ELF)
+	@test -n "$(PORT)" || { echo "usage: make -C firmware upload PORT=/dev/ttyACM0" >&2; exit 2; }
+	avrdude -p atmega2560 -c wiring -P $(PORT) -b 115200 -D -U flash:w:$(HEX):i
+
+clean:
+	rm -rf build build.log
+	$(MAKE) -C host clean --no-print-directory

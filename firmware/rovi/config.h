@@ -1,0 +1,51 @@
+// config.h: every buffer size, rate and timeout of the rovi firmware, named once.
+// Protocol constants (MAX_WIRE_FRAME, RX_BUFFER, LINK_TIMEOUT_MS, ...) come from the generated
+// messages.h and are not repeated here; pins live in board.h.
+#pragma once
+#include <stdint.h>
+#include "protocol.h"
+
+// ---- Firmware version, reported in IDENTIFY.
+#define FW_MAJOR 0
+#define FW_MINOR 1
+#define FW_PATCH 0
+
+// ---- Serial link (USART0, our own ISRs, see serial.cpp).
+#define SERIAL_BAUD rovi::DEFAULT_BAUD
+// The receive ring is the protocol's receive window: the host keeps fewer unacked bytes than
+// this in flight, so the ring cannot overflow while the loop keeps up.
+#define SERIAL_RX_RING rovi::RX_BUFFER
+// Transmit ring: room for a few full frames so telemetry and acks of one loop never wait.
+#define SERIAL_TX_RING 256
+// A host frame is only taken from the ring when the transmit ring has room for its worst-case
+// answer (IDENTIFY + ERROR, or ACK + ERROR), so answers are never dropped and never block.
+#define LINK_REPLY_ROOM (2 * rovi::MAX_WIRE_FRAME)
+// OK acks held back within one loop iteration (a telemetry frame's seq acks them instead).
+#define LINK_PENDING_ACKS 8
+// The same ERROR code is sent at most this often, so line noise cannot flood the link.
+#define LINK_ERROR_INTERVAL_MS 100
+// A loop iteration longer than this is reported with ERROR LOOP_OVERRUN.
+#define LOOP_OVERRUN_US 5000
+
+// ---- Motors and the wheel PID (TICKS mode). Defaults until SET_PID arrives.
+#define PID_DEFAULT_KP_MILLI 200
+#define PID_DEFAULT_KI_MILLI 2000
+#define PID_DEFAULT_KD_MILLI 0
+#define PID_DEFAULT_PERIOD_MS 20
+
+// ---- Servos (Timer5, prescaler 8: 0.5 us per tick).
+#define SERVO_FRAME_US 20000
+// Interpolated moves recompute the pulse this often: once per servo frame is all a servo sees.
+#define SERVO_UPDATE_MS 10
+
+// ---- Buzzer: tone() on Timer2 cannot go below this frequency.
+#define BUZZER_MIN_HZ 31
+
+// ---- Sonar on I2C.
+#define SONAR_POLL_MS 50
+#define SONAR_I2C_CLOCK_HZ 100000UL
+// Bus timeout per Wire operation: a stuck bus or sensor costs at most this per poll.
+#define SONAR_I2C_TIMEOUT_US 2000UL
+
+// ---- Watchdog: a loop stuck this long resets the board (boots into shutdown WATCHDOG).
+#define WATCHDOG_TIMEOUT WDTO_250MS
