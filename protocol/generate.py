@@ -190,6 +190,7 @@ def gen_python(model: dict) -> str:
             f"    FIXED_SIZE: ClassVar[int] = {m.fixed_size}",
             f"    ITEM_SIZE: ClassVar[int] = {m.item_size}",
             f"    MAX_ITEMS: ClassVar[int] = {m.max_items}",
+            f"    LIST_FIELD: ClassVar[str] = {(m.list['name'] if m.list else '')!r}",
             f"    _FMT: ClassVar[struct.Struct] = struct.Struct({fmt!r})",
         ]
         if m.list:

@@ -24,6 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--delay-ms", type=float, default=0.0, help="added delay on MCU->host bytes")
     p.add_argument("--no-sonar", action="store_true", help="emulate a board with no sonar")
     p.add_argument("--seed", type=int, default=None, help="seed for fault injection")
+    p.add_argument("--schema-hash", type=lambda v: int(v, 0), default=None,
+                   help="pretend to be firmware built from another spec (tests the mismatch refusal)")
     p.set_defaults(func=run)
 
 
@@ -32,7 +34,8 @@ def run(args: argparse.Namespace) -> int:
 
     faults = Faults(drop_in=args.drop, corrupt_in=args.corrupt, drop_out=args.drop, corrupt_out=args.corrupt,
                     delay_ms=args.delay_ms)
-    emu = Emulator(faults=faults, sonar=not args.no_sonar, seed=args.seed, link_path=args.link)
+    kwargs = {} if args.schema_hash is None else {"schema_hash": args.schema_hash}
+    emu = Emulator(faults=faults, sonar=not args.no_sonar, seed=args.seed, link_path=args.link, **kwargs)
     pty = emu.start()
     done = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
@@ -86,7 +89,8 @@ def handle(emu, cmd: dict) -> dict:
     elif name == "log":
         return {"ok": True, "received": [
             {"t": r.t, "seq": r.seq, "name": r.msg.NAME, "result": r.result, "fields": _fields(r.msg)}
-            for r in list(emu.received)[-int(cmd.get("last", 1000)):]]}
+            for r in list(emu.received)[-int(cmd.get("last", 1000)):]],
+            "motors": [{"t": t, "pwm": list(pwm)} for t, pwm in list(emu.motor_log)]}
     elif name == "quit":
         return {"ok": True, "quit": True}
     else:

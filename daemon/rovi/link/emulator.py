@@ -98,10 +98,12 @@ class FirmwareState:
 
 class Emulator:
     def __init__(self, motors: int = 4, servos: int = 8, rgb: int = 2, sonar: bool = True,
-                 faults: Faults | None = None, seed: int | None = None, link_path: str | None = None):
+                 faults: Faults | None = None, seed: int | None = None, link_path: str | None = None,
+                 schema_hash: int = m.SCHEMA_HASH):
         self.motors, self.servo_count, self.rgb_count = motors, servos, rgb
         self.faults = faults or Faults()
         self.link_path = link_path
+        self.schema_hash = schema_hash  # another value plays a firmware built from another spec
         self._rng = random.Random(seed)
         self._lock = threading.RLock()
         self.fw = FirmwareState()
@@ -250,7 +252,7 @@ class Emulator:
 
     def _identify(self) -> m.Identify:
         return m.Identify(
-            protocol_version=m.PROTOCOL_VERSION, schema_hash=m.SCHEMA_HASH, fw_major=FW_VERSION[0],
+            protocol_version=m.PROTOCOL_VERSION, schema_hash=self.schema_hash, fw_major=FW_VERSION[0],
             fw_minor=FW_VERSION[1], fw_patch=FW_VERSION[2], board=BOARD, motors=self.motors,
             encoders=self.motors, servos=self.servo_count, rgb=self.rgb_count, sonar=int(self.sonar_present),
             rx_buffer=m.RX_BUFFER, reset_cause=self._reset_cause, shutdown_reason=self.fw.shutdown,
@@ -339,7 +341,7 @@ class Emulator:
         fw = self.fw
         fw.expected = (seq + 1) & 0xFF
         fw.session = True
-        if msg.protocol_version != m.PROTOCOL_VERSION or msg.schema_hash != m.SCHEMA_HASH:
+        if msg.protocol_version != m.PROTOCOL_VERSION or msg.schema_hash != self.schema_hash:
             fw.shutdown = m.ShutdownReason.SCHEMA_MISMATCH
             self._send(self._identify())
             self._send(m.Error(code=m.ErrorCode.SCHEMA_MISMATCH, detail=msg.schema_hash & 0xFFFF))

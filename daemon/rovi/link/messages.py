@@ -186,6 +186,7 @@ class Hello:
     FIXED_SIZE: ClassVar[int] = 13
     ITEM_SIZE: ClassVar[int] = 0
     MAX_ITEMS: ClassVar[int] = 0
+    LIST_FIELD: ClassVar[str] = ''
     _FMT: ClassVar[struct.Struct] = struct.Struct('<BIHHHH')
     LIMITS: ClassVar[dict] = {'link_timeout_ms': (50, 5000)}
 
@@ -220,6 +221,7 @@ class SetMotors:
     FIXED_SIZE: ClassVar[int] = 1
     ITEM_SIZE: ClassVar[int] = 2
     MAX_ITEMS: ClassVar[int] = 4
+    LIST_FIELD: ClassVar[str] = 'values'
     _FMT: ClassVar[struct.Struct] = struct.Struct('<B')
     _ITEM_FMT: ClassVar[struct.Struct] = struct.Struct('<h')
     LIMITS: ClassVar[dict] = {}
@@ -253,6 +255,7 @@ class Stop:
     FIXED_SIZE: ClassVar[int] = 1
     ITEM_SIZE: ClassVar[int] = 0
     MAX_ITEMS: ClassVar[int] = 0
+    LIST_FIELD: ClassVar[str] = ''
     _FMT: ClassVar[struct.Struct] = struct.Struct('<B')
     LIMITS: ClassVar[dict] = {'latch': (0, 1)}
 
@@ -282,6 +285,7 @@ class SetPid:
     FIXED_SIZE: ClassVar[int] = 7
     ITEM_SIZE: ClassVar[int] = 0
     MAX_ITEMS: ClassVar[int] = 0
+    LIST_FIELD: ClassVar[str] = ''
     _FMT: ClassVar[struct.Struct] = struct.Struct('<HHHB')
     LIMITS: ClassVar[dict] = {'period_ms': (5, 100)}
 
@@ -314,6 +318,7 @@ class ResetEncoders:
     FIXED_SIZE: ClassVar[int] = 1
     ITEM_SIZE: ClassVar[int] = 0
     MAX_ITEMS: ClassVar[int] = 0
+    LIST_FIELD: ClassVar[str] = ''
     _FMT: ClassVar[struct.Struct] = struct.Struct('<B')
     LIMITS: ClassVar[dict] = {}
 
@@ -343,6 +348,7 @@ class Buzzer:
     FIXED_SIZE: ClassVar[int] = 7
     ITEM_SIZE: ClassVar[int] = 0
     MAX_ITEMS: ClassVar[int] = 0
+    LIST_FIELD: ClassVar[str] = ''
     _FMT: ClassVar[struct.Struct] = struct.Struct('<HHHB')
     LIMITS: ClassVar[dict] = {'freq_hz': (0, 20000)}
 
@@ -375,6 +381,7 @@ class SetRgb:
     FIXED_SIZE: ClassVar[int] = 0
     ITEM_SIZE: ClassVar[int] = 4
     MAX_ITEMS: ClassVar[int] = 8
+    LIST_FIELD: ClassVar[str] = 'pixels'
     _FMT: ClassVar[struct.Struct] = struct.Struct('<')
     _ITEM_FMT: ClassVar[struct.Struct] = struct.Struct('<BBBB')
     LIMITS: ClassVar[dict] = {}
@@ -407,6 +414,7 @@ class SetServos:
     FIXED_SIZE: ClassVar[int] = 0
     ITEM_SIZE: ClassVar[int] = 5
     MAX_ITEMS: ClassVar[int] = 8
+    LIST_FIELD: ClassVar[str] = 'servos'
     _FMT: ClassVar[struct.Struct] = struct.Struct('<')
     _ITEM_FMT: ClassVar[struct.Struct] = struct.Struct('<BHH')
     LIMITS: ClassVar[dict] = {'pulse_us': (500, 2500)}
@@ -439,6 +447,7 @@ class SonarRgb:
     FIXED_SIZE: ClassVar[int] = 13
     ITEM_SIZE: ClassVar[int] = 0
     MAX_ITEMS: ClassVar[int] = 0
+    LIST_FIELD: ClassVar[str] = ''
     _FMT: ClassVar[struct.Struct] = struct.Struct('<BBBBBBBBBBBBB')
     LIMITS: ClassVar[dict] = {'mode': (0, 1)}
 
@@ -480,6 +489,7 @@ class Ping:
     FIXED_SIZE: ClassVar[int] = 4
     ITEM_SIZE: ClassVar[int] = 0
     MAX_ITEMS: ClassVar[int] = 0
+    LIST_FIELD: ClassVar[str] = ''
     _FMT: ClassVar[struct.Struct] = struct.Struct('<I')
     LIMITS: ClassVar[dict] = {}
 
@@ -509,6 +519,7 @@ class Identify:
     FIXED_SIZE: ClassVar[int] = 29
     ITEM_SIZE: ClassVar[int] = 0
     MAX_ITEMS: ClassVar[int] = 0
+    LIST_FIELD: ClassVar[str] = ''
     _FMT: ClassVar[struct.Struct] = struct.Struct('<BIBBB12sBBBBBHBB')
     LIMITS: ClassVar[dict] = {}
 
@@ -551,6 +562,7 @@ class Ack:
     FIXED_SIZE: ClassVar[int] = 2
     ITEM_SIZE: ClassVar[int] = 0
     MAX_ITEMS: ClassVar[int] = 0
+    LIST_FIELD: ClassVar[str] = ''
     _FMT: ClassVar[struct.Struct] = struct.Struct('<BB')
     LIMITS: ClassVar[dict] = {}
 
@@ -581,6 +593,7 @@ class Encoders:
     FIXED_SIZE: ClassVar[int] = 4
     ITEM_SIZE: ClassVar[int] = 6
     MAX_ITEMS: ClassVar[int] = 4
+    LIST_FIELD: ClassVar[str] = 'wheels'
     _FMT: ClassVar[struct.Struct] = struct.Struct('<I')
     _ITEM_FMT: ClassVar[struct.Struct] = struct.Struct('<ih')
     LIMITS: ClassVar[dict] = {}
@@ -614,6 +627,7 @@ class Sonar:
     FIXED_SIZE: ClassVar[int] = 7
     ITEM_SIZE: ClassVar[int] = 0
     MAX_ITEMS: ClassVar[int] = 0
+    LIST_FIELD: ClassVar[str] = ''
     _FMT: ClassVar[struct.Struct] = struct.Struct('<IHB')
     LIMITS: ClassVar[dict] = {}
 
@@ -645,6 +659,7 @@ class Status:
     FIXED_SIZE: ClassVar[int] = 18
     ITEM_SIZE: ClassVar[int] = 0
     MAX_ITEMS: ClassVar[int] = 0
+    LIST_FIELD: ClassVar[str] = ''
     _FMT: ClassVar[struct.Struct] = struct.Struct('<IHHHHHBBH')
     LIMITS: ClassVar[dict] = {}
 
@@ -682,6 +697,7 @@ class Pong:
     FIXED_SIZE: ClassVar[int] = 8
     ITEM_SIZE: ClassVar[int] = 0
     MAX_ITEMS: ClassVar[int] = 0
+    LIST_FIELD: ClassVar[str] = ''
     _FMT: ClassVar[struct.Struct] = struct.Struct('<II')
     LIMITS: ClassVar[dict] = {}
 
@@ -712,6 +728,7 @@ class Error:
     FIXED_SIZE: ClassVar[int] = 3
     ITEM_SIZE: ClassVar[int] = 0
     MAX_ITEMS: ClassVar[int] = 0
+    LIST_FIELD: ClassVar[str] = ''
     _FMT: ClassVar[struct.Struct] = struct.Struct('<BH')
     LIMITS: ClassVar[dict] = {}
 

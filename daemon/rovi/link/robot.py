@@ -23,9 +23,7 @@ EMULATOR, SIMAVR = "emulator", "simavr"
 
 def _check_limits(msg) -> None:
     """The spec's min/max for the message's fields and its list items' fields."""
-    holders = [msg]
-    for name in ("pixels", "servos"):
-        holders += list(getattr(msg, name, ()))
+    holders = [msg] + [item for item in getattr(msg, msg.LIST_FIELD, ()) if not isinstance(item, int)]
     for field, (lo, hi) in msg.LIMITS.items():
         for holder in holders:
             value = getattr(holder, field, None)

@@ -24,6 +24,7 @@ log = logging.getLogger("rovi.link")
 UP, CONNECTING, DOWN = "up", "connecting", "down"
 IDLE_PING_S = 0.5  # when nothing else goes out, a PING this often proves the MCU is still there
 REOPEN_S = 0.5  # between attempts to reopen a vanished port
+WINDOW_WAIT_MAX_S = 10.0  # longer than MAX_RETRIES retransmits at RTO_MAX_MS
 
 
 def seq_before(a: int, b: int) -> bool:
@@ -190,18 +191,21 @@ class Session:
         self.transport.close()
         self.stats.state = DOWN
 
-    def send(self, msg, reliable: bool = True) -> int | None:
-        """Queue one command; returns its sequence number, or None when the link is not up."""
+    def send(self, msg, block: bool = True) -> int | None:
+        """Send one command; returns its sequence number, or None when the link is not up.
+
+        With the window full it waits (block=True) or gives up (block=False, for the I/O
+        thread's keepalives). STOP never waits for the window: it must go out now.
+        """
         with self._lock:
             if self.state != UP:
                 return None
-            if reliable and not self._wait_window(len(encode_frame(msg, 0))):
+            if not isinstance(msg, m.Stop) and not self._window_open(len(encode_frame(msg, 0)), block):
                 return None
             seq = self._next_seq()
             wire = encode_frame(msg, seq)
             now = time.monotonic()
-            if reliable:
-                self._pending.append(_Pending(seq, msg, wire, now, now))
+            self._pending.append(_Pending(seq, msg, wire, now, now))
             if isinstance(msg, m.SetMotors):
                 self._last_motors = msg
             self._results.pop(seq, None)
@@ -228,7 +232,21 @@ class Session:
             return False
         with self._lock:
             self._last_motors = None
-        return self.wait_acked(seq, timeout) is not None
+        acked = self.wait_acked(seq, timeout) is not None
+        if acked and latch:
+            self._note_shutdown(m.ShutdownReason.HOST_ESTOP)
+        return acked
+
+    def rehandshake(self, timeout: float | None = None) -> m.Identify:
+        """Send HELLO again (clears a latched shutdown on the MCU) and wait until the link is up."""
+        timeout = self.handshake_timeout_s if timeout is None else timeout
+        with self._lock:
+            self._handshake_done.clear()
+            self._handshake_error = None
+            self._begin_handshake(deadline=time.monotonic() + timeout)
+        if not self._handshake_done.wait(timeout + 1.0) or self.state != UP:
+            raise self._handshake_error or LinkTimeout(f"{self.transport.url}: no IDENTIFY within {timeout:.1f} s")
+        return self.identify
 
     def ping(self, timeout: float = 0.5) -> float:
         nonce = int(time.monotonic_ns() & 0xFFFFFFFF)
@@ -251,9 +269,13 @@ class Session:
         self._seq = (self._seq + 1) & 0xFF
         return seq
 
-    def _wait_window(self, size: int) -> bool:
-        deadline = time.monotonic() + 0.5
+    def _window_open(self, size: int, block: bool) -> bool:
+        # Wait as long as the link is up: it fails by itself after MAX_RETRIES, and dropping a
+        # command here would silently lose a one-shot.
+        deadline = time.monotonic() + WINDOW_WAIT_MAX_S
         while len(self._pending) >= m.WINDOW or sum(len(p.wire) for p in self._pending) + size > m.RX_BUFFER:
+            if not block:
+                return False
             left = deadline - time.monotonic()
             if left <= 0 or self.state != UP:
                 return False
@@ -307,7 +329,8 @@ class Session:
         if self._handshake_deadline is not None and not self._handshake_done.is_set():
             self._handshake_error = LinkError(f"{self.transport.url}: {reason}")
             self._handshake_done.set()
-            self._running = False
+            if self.identify is None:
+                self._running = False
         log.warning("link down: %s", reason)
         if was_up or self.identify is not None:
             self._emit("link_down", reason)
@@ -418,7 +441,9 @@ class Session:
             first = self.identify is None
             self.identify = msg
             self._seq = frame.seq
-            self.shutdown_reason = m.ShutdownReason.NONE
+            self._handshake_error = None
+            self.shutdown_reason = m.ShutdownReason(msg.shutdown_reason) if msg.shutdown_reason in \
+                m.SHUTDOWNREASON_TEXT else msg.shutdown_reason
             self.stats.state = UP
             self._handshake_deadline = None
             self._acked.notify_all()
@@ -477,7 +502,9 @@ class Session:
                         "(is the rovi firmware flashed and the baud rate right?)"
                     )
                     self._handshake_done.set()
-                    self._running = False
+                    self._handshake_deadline = None
+                    if self.identify is None:
+                        self._running = False  # never connected: connect() raises, nothing to keep
                 elif now - self._hello_sent > m.HELLO_RETRY_MS / 1000:
                     self._send_hello()
                 return
@@ -495,10 +522,10 @@ class Session:
                 reason = ""
                 if now - self._last_tx > m.KEEPALIVE_MS / 1000 and self._last_motors is not None:
                     if any(self._last_motors.values):
-                        self.send(self._last_motors)
+                        self.send(self._last_motors, block=False)
                     else:
                         self._last_motors = None
                 elif now - self._last_tx > IDLE_PING_S:
-                    self.send(m.Ping(nonce=0))
+                    self.send(m.Ping(nonce=0), block=False)
                 return
         self._link_down(reason)

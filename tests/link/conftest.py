@@ -1,0 +1,47 @@
+"""Backends for the link suite: every test taking ``backend`` runs once per backend.
+
+A backend is a separate process speaking the JSON-lines control protocol
+(rovi.link.control): ``rovi emulate`` (the Python emulator) and, where it can be built,
+``rovi sim`` (the real firmware ELF in simavr). Processes are stopped by PID in teardown.
+"""
+
+import pytest
+
+from rovi.link.control import BackendProcess
+from rovi.link.robot import open_robot
+
+BACKENDS = ["emulator"]
+
+
+def start_backend(kind: str, args=None):
+    return BackendProcess.start(kind, args=args, timeout=30 if kind == "emulator" else 300)
+
+
+@pytest.fixture(params=BACKENDS)
+def backend(request):
+    proc = start_backend(request.param)
+    yield proc
+    proc.stop()
+
+
+@pytest.fixture
+def emulator():
+    """The emulator only: for checks that need its command log or fault injection."""
+    proc = start_backend("emulator")
+    yield proc
+    proc.stop()
+
+
+@pytest.fixture
+def robot_on(request):
+    """robot_on(backend, **kw) -> Robot connected to that backend's pty; closed in teardown."""
+    robots = []
+
+    def connect(proc, **kwargs):
+        robot = open_robot(proc.pty, **kwargs)
+        robots.append(robot)
+        return robot
+
+    yield connect
+    for robot in robots:
+        robot.close()
