@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from rovi.vision.base import Detection, Detector, as_bgr, register
+from rovi.vision.quad import bbox_of, draw_outline
 from rovi.vision.scene_markers import APRILTAG_DICTS
 
 _REFINE = {
@@ -128,11 +129,9 @@ class AprilTagDetector(Detector):
         return found
 
     def _detection(self, quad: np.ndarray, tag_id: int, conf: float, hamming: int, margin: float) -> TagDetection:
-        x0, y0 = np.floor(quad.min(axis=0)).astype(int)
-        x1, y1 = np.ceil(quad.max(axis=0)).astype(int)
         return TagDetection(
             detector="apriltag", label=str(tag_id), center=_centre(quad),
-            bbox=(int(x0), int(y0), int(x1 - x0), int(y1 - y0)), confidence=conf,
+            bbox=bbox_of(quad), confidence=conf,
             tag_id=tag_id, family=self.params.family, corners=tuple((float(x), float(y)) for x, y in quad),
             hamming=hamming, decision_margin=margin, pose=self._pose(quad),
         )
@@ -174,10 +173,7 @@ class AprilTagDetector(Detector):
         for det in detections:
             if not isinstance(det, TagDetection) or det.corners is None:
                 continue
-            quad = np.array(det.corners, dtype=np.int32).reshape(-1, 1, 2)
-            cv2.polylines(out, [quad], True, (0, 255, 0), 2)
-            cv2.putText(out, det.label, (int(det.center[0]) - 8, int(det.center[1]) + 5),
-                        cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 0, 255), 2, cv2.LINE_AA)
+            draw_outline(out, det.corners, det.label, (det.center[0] - 8, det.center[1] + 5))
             if det.pose is not None and self._camera is not None:
                 self._draw_pose(out, det.pose)
         return out

@@ -27,6 +27,7 @@ import numpy as np
 
 from rovi.errors import VisionError
 from rovi.vision.base import Detection, Detector, as_bgr, register
+from rovi.vision.quad import bbox_of, draw_outline
 
 Corners = tuple[tuple[float, float], tuple[float, float], tuple[float, float], tuple[float, float]]
 
@@ -170,12 +171,8 @@ class QRDetector(Detector):
         for det in detections:
             if not isinstance(det, QRDetection) or det.corners is None:
                 continue
-            pts = np.array(det.corners, dtype=np.int32).reshape(-1, 1, 2)
-            cv2.polylines(out, [pts], True, (0, 255, 0), 2)
-            cv2.circle(out, tuple(int(v) for v in pts[0, 0]), 5, (0, 0, 255), -1)
-            x, y = pts[0, 0]
-            cv2.putText(out, printable(det.label, 40), (int(x), max(12, int(y) - 6)),
-                        cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 255), 1, cv2.LINE_AA)
+            x, y = det.corners[0]
+            draw_outline(out, det.corners, printable(det.label, 40), (x, max(12.0, y - 6)))
         return out
 
 
@@ -208,8 +205,7 @@ def _unique(found: list[_Found]) -> list[_Found]:
 
 def _detection(f: _Found, stage: str) -> QRDetection:
     xs, ys = f.corners[:, 0], f.corners[:, 1]
-    x0, y0 = int(np.floor(xs.min())), int(np.floor(ys.min()))
-    bbox = (x0, y0, int(np.ceil(xs.max())) - x0, int(np.ceil(ys.max())) - y0)
+    bbox = bbox_of(f.corners)
     corners = tuple((float(x), float(y)) for x, y in f.corners)
     return QRDetection(
         detector="qr", label=_normalise(f.text), center=(float(xs.mean()), float(ys.mean())),

@@ -79,7 +79,8 @@ class MarkerTruth:
 def facing_pose(x: float, y: float, z: float, yaw_deg: float = 0.0, pitch_deg: float = 0.0,
                 roll_deg: float = 0.0) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     """(rvec, tvec) of a marker centred at (x, y, z) facing the camera, then turned by yaw
-    (about its vertical axis), pitch (about its horizontal axis) and roll (in its plane)."""
+    (about its vertical axis), pitch (about its horizontal axis) and roll (in its plane,
+    counter-clockwise as the camera sees it)."""
     facing = np.diag([1.0, -1.0, -1.0])  # marker y up and z towards the camera
     tilt = _rot("y", yaw_deg) @ _rot("x", pitch_deg) @ _rot("z", roll_deg)
     rvec, _ = cv2.Rodrigues(facing @ tilt)
