@@ -256,3 +256,10 @@ def benchmark_poses(tag_size: float = 0.06, noise_sigma: float = 2.0) -> dict[st
         "max_translation_error_pct": round(max(errors), 3), "median_translation_error_pct": round(float(np.median(errors)), 3),
         "max_corner_error_px": round(max(corner_px), 3), "median_ms": round(float(np.median(times)), 3),
     }
+
+
+if __name__ == "__main__":  # python -m rovi.vision.apriltag: the pose figures as JSON
+    import json
+
+    cv2.setNumThreads(1)
+    print(json.dumps(benchmark_poses(), indent=1))

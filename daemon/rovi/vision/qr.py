@@ -268,3 +268,10 @@ def _score(detector: QRDetector, photos: list[tuple[Path, np.ndarray, str]]) -> 
         "p90_ms": round(sorted(times)[int(0.9 * (len(times) - 1))], 3), "max_ms": round(max(times), 3),
         "missed": missed, "stages": stages,
     }
+
+
+if __name__ == "__main__":  # python -m rovi.vision.qr [PHOTO_DIR]: the figures as JSON
+    import json
+    import sys
+
+    print(json.dumps(benchmark_photos(sys.argv[1] if len(sys.argv) > 1 else None), indent=1))
