@@ -127,7 +127,8 @@ def test_annotate_writes_drawn_images_and_keeps_same_stems_apart(images, tmp_pat
     twin = other / "scene.png"
     twin.write_bytes(images["scene"].read_bytes())
     out = tmp_path / "drawn"
-    result = rovi("detect", "--json", "--detectors", "qr,apriltag", "--annotate", out, images["scene"], twin, images["text"])
+    result = rovi("detect", "--json", "--detectors", "qr,apriltag", "--annotate", out,
+                  images["scene"], twin, images["text"])
     assert result.returncode == 1
     records = lines(result)
     assert [Path(r["annotated"]).name for r in records[:2]] == ["scene.png", "scene-2.png"]

@@ -77,7 +77,8 @@ def test_corner_order_follows_the_symbol_when_rotated():
     np.zeros((1, 1), np.uint8),
 ], ids=["black", "white-grey", "noise", "noise-bgra", "tiny", "one-pixel"])
 def test_blank_and_garbage_frames_give_nothing(frame):
-    assert QRDetector(QRDetector.Params(passes=list(QRDetector.Params().passes) + ["pyzbar", "opencv"])).detect(frame) == []
+    every_engine = QRDetector.Params(passes=list(QRDetector.Params().passes) + ["pyzbar", "opencv"])
+    assert QRDetector(every_engine).detect(frame) == []
 
 
 def test_grey_and_bgra_frames_decode_like_bgr():

@@ -16,7 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     make = actions.add_parser("make", help="write TEXT as a QR code image (PNG, SVG, PDF... by extension)")
     make.add_argument("text", metavar="TEXT", help="the payload")
-    make.add_argument("-o", "--output", required=True, metavar="FILE", help="file to write; its extension picks the format")
+    make.add_argument("-o", "--output", required=True, metavar="FILE",
+                      help="file to write; its extension picks the format")
     make.add_argument("--scale", type=int, default=10, help="pixels per module (default 10)")
     make.add_argument("--border", type=int, default=4, help="quiet zone in modules (default 4, the standard's minimum)")
     make.add_argument("--error", type=str.upper, choices=ERROR_LEVELS, default="M",

@@ -84,7 +84,8 @@ class AprilTagDetector(Detector):
             if not isinstance(self.dist, list) or len(self.dist) not in (0, 4, 5, 8, 12, 14):
                 raise ValueError("dist: takes a list of 4, 5, 8, 12 or 14 coefficients")
             camera = [v for v in (self.fx, self.fy, self.cx, self.cy) if v is not None]
-            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in [self.tag_size, *camera, *self.dist]):
+            values = [self.tag_size, *camera, *self.dist]
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
                 raise ValueError("tag_size, fx, fy, cx, cy and dist take numbers")
             if not self.tag_size > 0:
                 raise ValueError("tag_size: must be positive (metres)")
@@ -253,7 +254,8 @@ def benchmark_poses(tag_size: float = 0.06, noise_sigma: float = 2.0) -> dict[st
         corner_px.append(float(np.max(np.linalg.norm(np.array(found[0].corners) - truth.corners, axis=1))))
     return {
         "poses": len(BENCH_POSES), "missed": missed,
-        "max_translation_error_pct": round(max(errors), 3), "median_translation_error_pct": round(float(np.median(errors)), 3),
+        "max_translation_error_pct": round(max(errors), 3),
+        "median_translation_error_pct": round(float(np.median(errors)), 3),
         "max_corner_error_px": round(max(corner_px), 3), "median_ms": round(float(np.median(times)), 3),
     }
 
