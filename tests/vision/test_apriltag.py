@@ -114,3 +114,13 @@ def test_bad_params_are_config_errors(values, needle):
     with pytest.raises(ConfigError, match=needle) as err:
         build_detectors({"apriltag": values}, lambda key: "robot.yaml:12")
     assert "robot.yaml:12" in str(err.value)
+
+
+def test_one_detector_serves_several_threads():
+    from concurrent.futures import ThreadPoolExecutor
+
+    frames = [render([Marker("apriltag", i, SIZE, *facing_pose(0, 0, 0.5 + i / 10))], CAMERA)[0] for i in range(6)]
+    det = _detector()
+    with ThreadPoolExecutor(3) as pool:
+        ids = list(pool.map(lambda f: [d.tag_id for d in det.detect(f)], frames * 3))
+    assert ids == [[i] for i in range(6)] * 3

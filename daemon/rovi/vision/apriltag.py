@@ -14,6 +14,7 @@ the solver made for one planar square. Without intrinsics the pose is left out.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -98,9 +99,8 @@ class AprilTagDetector(Detector):
         super().__init__(params)
         p = self.params
         self._dictionary = cv2.aruco.getPredefinedDictionary(APRILTAG_DICTS[p.family])
-        parameters = cv2.aruco.DetectorParameters()
-        parameters.cornerRefinementMethod = _REFINE[p.refine]
-        self._detector = cv2.aruco.ArucoDetector(self._dictionary, parameters)
+        # One ArucoDetector per worker thread: OpenCV does not promise a shared one is safe.
+        self._local = threading.local()
         self._camera = None
         if p.fx is not None:
             self._camera = np.array([[p.fx, 0, p.cx], [0, p.fy, p.cy], [0, 0, 1]], dtype=np.float64)
@@ -110,12 +110,20 @@ class AprilTagDetector(Detector):
         self._object = np.array([[-half, half, 0], [half, half, 0], [half, -half, 0], [-half, -half, 0]],
                                 dtype=np.float64)
 
+    def _aruco(self) -> "cv2.aruco.ArucoDetector":
+        detector = getattr(self._local, "detector", None)
+        if detector is None:
+            parameters = cv2.aruco.DetectorParameters()
+            parameters.cornerRefinementMethod = _REFINE[self.params.refine]
+            detector = self._local.detector = cv2.aruco.ArucoDetector(self._dictionary, parameters)
+        return detector
+
     def detect(self, frame: np.ndarray) -> list[TagDetection]:
         bgr = as_bgr(frame)
         gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
         if min(gray.shape) < 10:
             return []
-        corners, ids, confidence, _ = self._detector.detectMarkersWithConfidence(gray)
+        corners, ids, confidence, _ = self._aruco().detectMarkersWithConfidence(gray)
         if ids is None:
             return []
         found = []
