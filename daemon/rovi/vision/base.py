@@ -8,7 +8,10 @@ annotated output. Detectors register under the name the config uses (``color``, 
 from __future__ import annotations
 
 import dataclasses
+import types
+import typing
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -48,6 +51,10 @@ def as_bgr(frame: np.ndarray) -> np.ndarray:
     """Accept grey, BGR or BGRA uint8 frames; refuse anything else with a plain message."""
     if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8:
         raise VisionError("frame must be a uint8 numpy array")
+    if frame.size == 0:
+        raise VisionError(f"frame of shape {frame.shape} is empty")
+    if frame.ndim == 3 and frame.shape[2] == 1:
+        frame = frame[:, :, 0]
     if frame.ndim == 2:
         return np.ascontiguousarray(np.repeat(frame[:, :, None], 3, axis=2))
     if frame.ndim == 3 and frame.shape[2] == 3:
@@ -55,6 +62,14 @@ def as_bgr(frame: np.ndarray) -> np.ndarray:
     if frame.ndim == 3 and frame.shape[2] == 4:
         return np.ascontiguousarray(frame[:, :, :3])
     raise VisionError(f"frame shape {frame.shape} is not grey, BGR or BGRA")
+
+
+def config_dir(locate, path: tuple[str, ...]) -> Path | None:
+    """Folder of the config file ``locate`` points into, for files named relative to it."""
+    if locate is None:
+        return None
+    where = Path(str(locate(path)).rsplit(":", 1)[0])
+    return where.parent if where.is_file() else None
 
 
 class Detector:
@@ -72,8 +87,7 @@ class Detector:
     @classmethod
     def from_config(cls, values: dict[str, Any], locate=None, path: tuple[str, ...] = ()) -> "Detector":
         """Build from a config mapping. Override when a parameter needs loading (thresholds files)."""
-        where = f"{locate(path)}: {'.'.join(path)}." if locate else ""
-        return cls(params_from_dict(cls.Params, values, where))
+        return cls(params_from_dict(cls.Params, values, locate=locate, path=path))
 
     def detect(self, frame: np.ndarray) -> list[Detection]:
         raise NotImplementedError
@@ -91,16 +105,78 @@ def register(cls: type[Detector]) -> type[Detector]:
     return cls
 
 
-def params_from_dict(cls: type, values: dict[str, Any], where: str = "") -> Any:
-    """Build a Params dataclass from a config mapping; unknown keys and wrong types are errors."""
+def params_from_dict(cls: type, values: dict[str, Any], where: str = "", *, locate=None,
+                     path: tuple[str, ...] = ()) -> Any:
+    """Build a Params dataclass from a config mapping; unknown keys and wrong types are errors.
+
+    With ``locate`` each problem points at its own key's line; otherwise it is prefixed with
+    ``where``. A ``__post_init__`` that raises ``ValueError("key: message")`` is reported at
+    that key.
+    """
     fields = {f.name: f for f in dataclasses.fields(cls)}
-    problems = [f"{where}{key}: unknown parameter" for key in values if key not in fields]
+
+    def at(key: str | None) -> str:
+        if locate is not None:
+            key_path = path + ((key,) if key else ())
+            return f"{locate(key_path)}: {'.'.join(key_path)}: "
+        return f"{where}{key}: " if key else (f"{where.rstrip('.')}: " if where else "")
+
+    try:
+        hints = typing.get_type_hints(cls)
+    except (NameError, TypeError):
+        hints = {}
+    problems = []
+    for key, value in values.items():
+        if key not in fields:
+            problems.append(f"{at(key)}unknown parameter (known: {', '.join(fields)})")
+        elif key in hints and (wrong := _type_problem(value, hints[key])):
+            problems.append(f"{at(key)}{wrong}")
     if problems:
         raise ConfigError(problems)
     try:
         return cls(**values)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{where}{exc}") from exc
+        message = str(exc)
+        key, sep, rest = message.partition(": ")
+        if sep and key in fields:
+            raise ConfigError(f"{at(key)}{rest}") from exc
+        raise ConfigError(f"{at(None)}{message}") from exc
+
+
+_TYPE_WORDS = {bool: "true or false", int: "a whole number", float: "a number", str: "a string",
+               list: "a list", tuple: "a list", dict: "a mapping", type(None): "null"}
+
+
+def _type_problem(value: Any, hint: Any) -> str | None:
+    """Why ``value`` does not fit ``hint`` (None when it does); unknown hints always fit."""
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        arms = typing.get_args(hint)
+        if all(_type_problem(value, arm) for arm in arms):
+            return f"expected {' or '.join(_TYPE_WORDS.get(typing.get_origin(a) or a, str(a)) for a in arms)}, got {value!r}"
+        return None
+    base = origin or hint
+    if base is float:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    elif base is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif base in (list, tuple):
+        if not isinstance(value, (list, tuple)):
+            ok = False
+        else:
+            args = [a for a in typing.get_args(hint) if a is not Ellipsis]
+            if base is tuple and args and Ellipsis not in typing.get_args(hint) and len(args) != len(value):
+                return f"expected a list of {len(args)}, got {value!r}"
+            for i, item in enumerate(value):
+                arg = args[min(i, len(args) - 1)] if args else Any
+                if (wrong := _type_problem(item, arg)):
+                    return f"item {i}: {wrong}"
+            ok = True
+    elif base in (bool, str, dict, type(None)):
+        ok = isinstance(value, base)
+    else:
+        return None
+    return None if ok else f"expected {_TYPE_WORDS[base]}, got {value!r}"
 
 
 def _no_location(path: tuple[str, ...]) -> str:
@@ -122,7 +198,7 @@ def build_detectors(section: dict[str, Any], locate=_no_location, path: tuple[st
     problems: list[str] = []
     for name, values in (section or {}).items():
         key = path + (str(name),)
-        if importlib.util.find_spec(f"rovi.vision.{name}") is None or name in ("base", "pool", "bench"):
+        if name not in DETECTOR_NAMES or importlib.util.find_spec(f"rovi.vision.{name}") is None:
             problems.append(f"{locate(key)}: {'.'.join(key)}: unknown detector (known: {', '.join(known_detectors())})")
             continue
         importlib.import_module(f"rovi.vision.{name}")

@@ -1,0 +1,192 @@
+"""Colour blobs: named LAB/HSV thresholds, per-blob geometry, tracking and a majority vote.
+
+Config (``detectors.color``), defaults are the Hiwonder seed's::
+
+    color:
+      thresholds: lab.yaml     # a thresholds file (next to the config, or a shipped set)
+      colors: [red, green, blue]
+      space: lab               # optional; must match the file's space when given
+      size: [320, 240]         # processing size; results are in full-frame pixels ([] = full)
+      blur: 3                  # Gaussian kernel (sigma 3) before thresholding, 0 = off
+      open: 3                  # erode then dilate (px, square), removes specks; 0 = off
+      close: 0                 # dilate then erode, fills pinholes; 0 = off
+      min_area: 200            # full-frame px^2: blobs must be larger (seed: 50 at 320x240)
+      max_blobs: 8             # per colour, largest first
+      track_gate: 100          # px: a blob continues the nearest track within this distance
+      track_forget: 10         # frames a track survives unseen
+      vote_frames: 3           # majority vote over the dominant colour of the last N frames
+      vote_min_area: 800       # full-frame px^2 a blob needs to count as dominant (seed: 200 at 320x240)
+
+Each blob is a :class:`ColorBlob` (``kind: blob``). Once ``vote_frames`` frames have been
+seen, each frame also yields one :class:`ColorVote` (``kind: vote``) whose label is the
+colour dominant in more than half of the window, or ``none``.
+
+The detector keeps tracking state between calls, so give each camera stream its own instance.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+from rovi.vision import masks, thresholds
+from rovi.vision.base import Detection, Detector, as_bgr, params_from_dict, register
+from rovi.vision.tracking import Tracker, id_source
+
+DRAW_BGR = {"red": (0, 0, 255), "green": (0, 200, 0), "blue": (255, 0, 0), "yellow": (0, 220, 255),
+            "black": (60, 60, 60), "white": (255, 255, 255)}
+
+
+@dataclass(slots=True)
+class ColorBlob(Detection):
+    kind: str = "blob"
+    color: str = ""
+    area: float = 0.0  # contour area, full-frame px^2
+    pixels: int = 0  # mask pixels inside the bbox, full-frame px
+    circle: tuple[float, float, float] = (0.0, 0.0, 0.0)  # enclosing circle x, y, radius
+    rect: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)  # rotated rect x, y, w, h, angle
+    angle: float = 0.0  # rotated rect angle, degrees
+    circularity: float = 0.0  # 4 pi area / perimeter^2: 1 for a disc
+    track_id: int = 0
+    age: int = 0  # frames since the track began (1 = new)
+
+
+@dataclass(slots=True)
+class ColorVote(Detection):
+    kind: str = "vote"
+    votes: dict[str, int] = field(default_factory=dict)
+    frames: int = 0
+
+
+@register
+class ColorDetector(Detector):
+    name = "color"
+
+    @dataclass
+    class Params:
+        thresholds: str = "lab.yaml"
+        colors: list[str] = field(default_factory=lambda: ["red", "green", "blue"])
+        space: str | None = None
+        size: list[int] | None = field(default_factory=lambda: [320, 240])
+        blur: int = 3
+        open: int = 3
+        close: int = 0
+        min_area: float = 200.0
+        max_blobs: int = 8
+        track_gate: float = 100.0
+        track_forget: int = 10
+        vote_frames: int = 3
+        vote_min_area: float = 800.0
+
+        def __post_init__(self):
+            masks.check_size(self.size, "")
+            if self.blur and (self.blur < 0 or self.blur % 2 == 0):
+                raise ValueError(f"blur: must be 0 or an odd kernel size, not {self.blur}")
+            for key in ("open", "close", "max_blobs", "track_forget", "vote_frames"):
+                if getattr(self, key) < 0:
+                    raise ValueError(f"{key}: must not be negative")
+            if self.min_area < 0 or self.track_gate <= 0:
+                raise ValueError("min_area: must not be negative" if self.min_area < 0 else "track_gate: must be positive")
+
+    def __init__(self, params: "ColorDetector.Params | None" = None,
+                 ranges: tuple[thresholds.ColorRange, ...] | None = None):
+        super().__init__(params)
+        p = self.params
+        if ranges is None:
+            ranges = thresholds.for_detector(p.thresholds, p.colors, p.space, None, ("detectors", self.name))
+        self.classifier = masks.ColorClassifier(ranges)
+        self.size = masks.check_size(p.size, "")
+        self.trackers = {name: Tracker(p.track_gate, p.track_forget) for name in self.classifier.names}
+        self._ids = id_source()
+        self.window: deque[str] = deque(maxlen=max(1, p.vote_frames))
+
+    @classmethod
+    def from_config(cls, values: dict[str, Any], locate=None, path: tuple[str, ...] = ()) -> "ColorDetector":
+        params = params_from_dict(cls.Params, values, locate=locate, path=path)
+        return cls(params, thresholds.for_detector(params.thresholds, params.colors, params.space, locate, path))
+
+    def detect(self, frame: np.ndarray) -> list[Detection]:
+        p = self.params
+        small = masks.shrink(as_bgr(frame), self.size, p.blur)
+        bits = self.classifier.bits(small.image)
+        found: list[Detection] = []
+        for name in self.classifier.names:
+            mask = bits if len(self.classifier.names) == 1 else self.classifier.mask(bits, name)
+            box, x0, y0 = masks.clean_region(mask, p.open, p.close)
+            blobs = blobs_in(box, small, p.min_area, p.max_blobs, "color", name, (x0, y0))
+            ids = self.trackers[name].update([b.center for b in blobs], self._ids)
+            for blob, (track_id, age) in zip(blobs, ids):
+                blob.track_id, blob.age = track_id, age
+            found.extend(blobs)
+        if p.vote_frames:
+            vote = self._vote(found)
+            if vote is not None:
+                found.append(vote)
+        return found
+
+    def _vote(self, blobs: list[Detection]) -> ColorVote | None:
+        big = [b for b in blobs if isinstance(b, ColorBlob) and b.area > self.params.vote_min_area]
+        top = max(big, key=lambda b: b.area, default=None)
+        self.window.append(top.color if top else "none")
+        if len(self.window) < self.params.vote_frames:
+            return None
+        votes: dict[str, int] = {}
+        for label in self.window:
+            votes[label] = votes.get(label, 0) + 1
+        winner = max(votes, key=votes.__getitem__)
+        count = votes[winner]
+        if count * 2 <= len(self.window):
+            winner = "none"
+        shown = top if top is not None and top.color == winner else None
+        return ColorVote("color", winner, shown.center if shown else None, shown.bbox if shown else None,
+                         confidence=votes[winner] / len(self.window) if winner in votes else 0.0,
+                         votes=dict(votes), frames=len(self.window))
+
+    def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
+        out = as_bgr(frame).copy()
+        for d in detections:
+            if isinstance(d, ColorBlob):
+                color = DRAW_BGR.get(d.color, (255, 0, 255))
+                x, y, r = d.circle
+                cv2.circle(out, (round(x), round(y)), max(1, round(r)), color, 2)
+                cv2.putText(out, f"{d.color} #{d.track_id}", (round(x - r), round(y - r) - 4),
+                            cv2.FONT_HERSHEY_SIMPLEX, 0.5, color, 1, cv2.LINE_AA)
+            elif isinstance(d, ColorVote):
+                cv2.putText(out, f"Color: {d.label}", (10, out.shape[0] - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.65,
+                            DRAW_BGR.get(d.label, (0, 0, 0)), 2, cv2.LINE_AA)
+        return out
+
+
+def blobs_in(mask: np.ndarray, small: masks.Shrunk, min_area: float, max_blobs: int,
+             detector: str, color: str, offset: tuple[int, int] = (0, 0)) -> list[ColorBlob]:
+    """The blobs of a processing-size mask (or a box of one at ``offset``), largest first,
+    in full-frame units."""
+    if mask.size == 0:
+        return []
+    ox, oy = offset
+    contours = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE, offset=offset)[0]
+    sx, sy = small.scale_x, small.scale_y
+    limit = min_area / (sx * sy)
+    sized = [(a, i) for i, c in enumerate(contours) if (a := cv2.contourArea(c)) > limit]
+    sized.sort(reverse=True)
+    out = []
+    for area, i in sized[: max_blobs or None]:
+        c = contours[i]
+        m = cv2.moments(c)
+        x, y, w, h = cv2.boundingRect(c)
+        cx, cy = (m["m10"] / m["m00"], m["m01"] / m["m00"]) if m["m00"] else (x + w / 2, y + h / 2)
+        (ex, ey), er = cv2.minEnclosingCircle(c)
+        (rx, ry), (rw, rh), ra = cv2.minAreaRect(c)
+        perimeter = cv2.arcLength(c, True)
+        pixels = cv2.countNonZero(mask[y - oy:y - oy + h, x - ox:x - ox + w])
+        out.append(ColorBlob(
+            detector, color, (cx * sx, cy * sy), (round(x * sx), round(y * sy), round(w * sx), round(h * sy)),
+            color=color, area=area * sx * sy, pixels=round(pixels * sx * sy),
+            circle=(ex * sx, ey * sy, er * (sx + sy) / 2), rect=(rx * sx, ry * sy, rw * sx, rh * sy, ra), angle=ra,
+            circularity=min(1.0, 4 * math.pi * area / perimeter ** 2) if perimeter else 0.0))
+    return out

@@ -1,0 +1,192 @@
+"""Named colour thresholds: load and check ``thresholds/*.yaml``.
+
+A thresholds file maps colour names to ``{min: [c0, c1, c2], max: [c0, c1, c2]}`` in one colour
+space, named by an optional top-level ``space:`` (``lab``, the default, as in Hiwonder's
+``lab_config.yaml``, or ``hsv``). OpenCV's 8-bit ranges apply: LAB 0-255 on every channel,
+HSV hue 0-180 and saturation/value 0-255. In ``hsv`` a hue ``min`` above its ``max`` wraps
+through 180 (``min: [170, ...], max: [10, ...]`` is red on both sides of 0). A Hiwonder file
+whose colours sit under ``color_range_list:`` loads as it is.
+
+Every problem is reported as ``file:line: key: what is wrong`` in one ConfigError.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from rovi.errors import ConfigError
+from rovi.resources import data_path
+
+SPACES = {"lab": ("L", "A", "B"), "hsv": ("H", "S", "V")}
+CHANNEL_MAX = {"lab": (255, 255, 255), "hsv": (180, 255, 255)}
+MAX_COLORS = 8  # per detector: one bit each in the uint8 colour table (see masks.py)
+
+
+@dataclass(frozen=True)
+class ColorRange:
+    """One named colour: inclusive per-channel bounds in ``space``."""
+
+    name: str
+    space: str
+    lo: tuple[int, int, int]
+    hi: tuple[int, int, int]
+
+    @property
+    def wraps(self) -> bool:
+        """True for an HSV hue range that runs through 180 back to 0."""
+        return self.space == "hsv" and self.lo[0] > self.hi[0]
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """A loaded thresholds file: its colour space and colours in file order."""
+
+    space: str
+    colors: dict[str, ColorRange]
+    source: str
+
+    def select(self, names: list[str] | tuple[str, ...]) -> tuple[ColorRange, ...]:
+        return tuple(self.colors[n] for n in names)
+
+
+def resolve(name: str, base_dir: Path | None = None) -> Path:
+    """Find a thresholds file: as given, next to the config, then among rovi's shipped sets."""
+    path = Path(name).expanduser()
+    candidates = [path] if path.is_absolute() else [p for p in (base_dir and base_dir / path, path) if p]
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    try:
+        return data_path("thresholds", name)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"thresholds file {name!r} not found (looked next to the config, "
+                                f"in the working directory and in rovi's thresholds/)") from None
+
+
+def load(name: str | Path, base_dir: Path | None = None) -> Thresholds:
+    """Load and check a thresholds file; ConfigError lists every problem with its line."""
+    path = resolve(str(name), base_dir)
+    return parse(path.read_text(encoding="utf-8"), str(path))
+
+
+def parse(text: str, source: str = "<thresholds>") -> Thresholds:
+    try:
+        root = yaml.compose(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = mark.line + 1 if mark else 1
+        raise ConfigError(f"{source}:{line}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    problems: list[str] = []
+
+    def bad(node: yaml.Node, key: str, message: str) -> None:
+        problems.append(f"{source}:{node.start_mark.line + 1}: {key}: {message}")
+
+    if root is None or not isinstance(root, yaml.MappingNode):
+        raise ConfigError(f"{source}:1: (top): expected a mapping of colour names to min/max")
+    entries = _pairs(root)
+    if "color_range_list" in entries and isinstance(entries["color_range_list"][1], yaml.MappingNode):
+        space_entry = entries.get("space")
+        entries = _pairs(entries["color_range_list"][1])
+        if space_entry:
+            entries["space"] = space_entry
+    space = "lab"
+    if "space" in entries:
+        key_node, value = entries.pop("space")
+        space = value.value.lower() if isinstance(value, yaml.ScalarNode) else ""
+        if space not in SPACES:
+            bad(value, "space", f"unknown colour space {value.value if isinstance(value, yaml.ScalarNode) else value.tag!r}"
+                f" (known: {', '.join(SPACES)})")
+            raise ConfigError(problems)
+    colors: dict[str, ColorRange] = {}
+    for name, (key_node, node) in entries.items():
+        if not isinstance(node, yaml.MappingNode):
+            bad(key_node, name, "expected a mapping with min and max")
+            continue
+        fields = _pairs(node)
+        for extra in sorted(set(fields) - {"min", "max"}):
+            bad(fields[extra][0], f"{name}.{extra}", "unknown key (expected min and max)")
+        bounds = {}
+        for which in ("min", "max"):
+            if which not in fields:
+                bad(key_node, f"{name}.{which}", "missing key")
+                continue
+            bounds[which] = _triple(fields[which][1], f"{name}.{which}", space, bad)
+        if len(bounds) == 2 and None not in bounds.values():
+            lo, hi = bounds["min"], bounds["max"]
+            for i, channel in enumerate(SPACES[space]):
+                if lo[i] > hi[i] and not (space == "hsv" and i == 0):
+                    bad(fields["min"][1], f"{name}.min", f"min {list(lo)} is above max {list(hi)} in channel {channel}")
+                    break
+            else:
+                colors[name] = ColorRange(name, space, lo, hi)
+    if problems:
+        raise ConfigError(problems)
+    if not colors:
+        raise ConfigError(f"{source}:1: (top): no colours defined")
+    return Thresholds(space, colors, source)
+
+
+def for_detector(file: str, colors: list[str], space: str | None, locate, path: tuple[str, ...],
+                 colors_key: str = "colors") -> tuple[ColorRange, ...]:
+    """The ranges a detector's ``thresholds``/``colors``/``space`` parameters select.
+
+    Problems read ``file:line: detectors.NAME.key: ...`` via ``locate``; a relative file name
+    is looked up next to the config first.
+    """
+    from rovi.vision.base import config_dir
+
+    def at(key: str) -> str:
+        key_path = path + (key,)
+        return f"{locate(key_path) if locate else '<config>'}: {'.'.join(key_path)}"
+
+    try:
+        table = load(file, config_dir(locate, path + ("thresholds",)))
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{at('thresholds')}: {exc}") from None
+    problems = []
+    if space is not None and space != table.space:
+        problems.append(f"{at('space')}: {space!r} but {table.source} holds {table.space} thresholds")
+    missing = [c for c in colors if c not in table.colors]
+    if missing:
+        problems.append(f"{at(colors_key)}: {', '.join(missing)} not in {table.source} (has: {', '.join(table.colors)})")
+    if not colors or len(colors) > MAX_COLORS:
+        problems.append(f"{at(colors_key)}: give 1 to {MAX_COLORS} colour names")
+    if problems:
+        raise ConfigError(problems)
+    return table.select(colors)
+
+
+def _pairs(node: yaml.MappingNode) -> dict[str, tuple[yaml.Node, yaml.Node]]:
+    return {str(k.value): (k, v) for k, v in node.value}
+
+
+def _triple(node: yaml.Node, key: str, space: str, bad) -> tuple[int, int, int] | None:
+    if not isinstance(node, yaml.SequenceNode) or len(node.value) != 3:
+        bad(node, key, f"expected three numbers [{', '.join(SPACES[space])}]")
+        return None
+    values = []
+    for item, channel, top in zip(node.value, SPACES[space], CHANNEL_MAX[space]):
+        try:
+            number = float(item.value) if isinstance(item, yaml.ScalarNode) else None
+        except ValueError:
+            number = None
+        if number is None or number != int(number):
+            bad(item, key, f"channel {channel}: {getattr(item, 'value', '?')!r} is not a whole number")
+            return None
+        if not 0 <= number <= top:
+            bad(item, key, f"channel {channel}: {int(number)} is outside 0-{top}")
+            return None
+        values.append(int(number))
+    return (values[0], values[1], values[2])
+
+
+def around(name: str, lab: tuple[float, float, float], scale: float) -> ColorRange:
+    """A LAB range centred on a picked colour, as the seed's colour picker builds it:
+    L within 100 * scale, A and B within 50 * scale."""
+    spread = (100 * scale, 50 * scale, 50 * scale)
+    lo = tuple(int(max(0, round(c - s))) for c, s in zip(lab, spread))
+    hi = tuple(int(min(255, round(c + s))) for c, s in zip(lab, spread))
+    return ColorRange(name, "lab", lo, hi)  # type: ignore[arg-type]
