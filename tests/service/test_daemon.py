@@ -1,0 +1,166 @@
+"""The daemon in this process, on the built-in emulator and the synthetic camera: READY only after
+the handshake, STATUS content, WATCHDOG only while the pipeline makes progress, and the pipeline's
+one-tick stop when the camera goes away."""
+
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from rovi.capture import Frame
+from rovi.capture.thread import LatestSlot
+from rovi.config import load_text
+from rovi.link.robot import open_robot
+from rovi.link.control import wait_until
+from rovi.motion.arbiter import Arbiter
+from rovi.service.actuator import Actuator
+from rovi.service.daemon import Daemon
+from rovi.service.notify import Notifier
+from rovi.service.pipeline import Pipeline
+from rovi.service.stats import PipelineStats
+from rovi.vision.base import Detector
+from rovi.vision.pool import DetectorPool
+from rovi.vision.scene import Ball, Scene, render
+
+CONFIG = """
+camera:
+  source: synthetic
+  width: 320
+  height: 240
+  fps: 30
+  synthetic: {ball: red, x: 0.25, vx: 0.0, radius: 25}
+detectors:
+  color: {colors: [red], min_area: 100}
+behaviours:
+  color_track: {color: red}
+link: {port: emulator}
+pipeline: {workers: 1, tick_hz: 50}
+stats: {interval_s: 0.5}
+logging: {target: stderr}
+"""
+
+
+class Blocker(Detector):
+    """A detector that hangs while ``hold`` is set: a stalled pipeline, as a wedged camera driver
+    or detector would leave it."""
+
+    name = "blocker"
+
+    def __init__(self):
+        super().__init__()
+        self.hold = threading.Event()
+        self.release = threading.Event()
+        self.blocked = threading.Event()
+
+    def detect(self, frame):
+        if self.hold.is_set():
+            self.blocked.set()
+            self.release.wait(30)
+        return []
+
+
+class Datagrams:
+    def __init__(self, path):
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self.sock.bind(path)
+        self.sock.settimeout(0.1)
+        self.messages: list[tuple[float, dict]] = []
+        self._run = True
+        self.thread = threading.Thread(target=self._loop, daemon=True)
+        self.thread.start()
+
+    def _loop(self):
+        while self._run:
+            try:
+                data = self.sock.recv(4096)
+            except socket.timeout:
+                continue
+            fields = dict(line.split("=", 1) for line in data.decode().split("\n"))
+            self.messages.append((time.monotonic(), fields))
+
+    def having(self, key):
+        return [(t, f) for t, f in list(self.messages) if key in f]
+
+    def close(self):
+        self._run = False
+        self.thread.join(2)
+        self.sock.close()
+
+
+@pytest.fixture
+def served(tmp_path):
+    """(daemon, datagrams, blocker) with the daemon serving on a thread; stopped in teardown."""
+    grams = Datagrams(str(tmp_path / "notify"))
+    config = load_text(CONFIG, str(tmp_path / "rovi.yaml"))
+    blocker = Blocker()
+    config.detectors.append(blocker)
+    notifier = Notifier({"NOTIFY_SOCKET": str(tmp_path / "notify"), "WATCHDOG_USEC": "400000"})
+    daemon = Daemon(config, notifier=notifier)
+    daemon.start()
+    thread = threading.Thread(target=daemon.run, daemon=True)
+    thread.start()
+    yield daemon, grams, blocker
+    blocker.release.set()
+    daemon.request_stop("test")
+    thread.join(10)
+    grams.close()
+    assert not thread.is_alive()
+
+
+def test_ready_comes_after_the_handshake_with_a_meaningful_status(served):
+    daemon, grams, _ = served
+    assert wait_until(lambda: grams.having("READY"), 5)
+    t_ready, ready = grams.having("READY")[0]
+    emulator = daemon.robot.backend
+    hello = emulator.received_of("HELLO")
+    assert hello and hello[0].t < t_ready
+    assert grams.messages[0][1]["READY"] == "1"
+    assert "link up" in ready["STATUS"]
+    assert wait_until(lambda: any(" fps" in f["STATUS"] and "p99" in f["STATUS"] and float(f["STATUS"].split(";")[1].split()[0]) > 0
+                                  for _, f in grams.having("STATUS")), 5)
+
+
+def test_watchdog_pings_while_running_and_stops_when_the_pipeline_stalls(served):
+    daemon, grams, blocker = served
+    assert wait_until(lambda: len(grams.having("WATCHDOG")) >= 3, 5)
+    emulator = daemon.robot.backend
+    assert wait_until(lambda: any(emulator.state()["motors"]), 5)  # tracking the ball: turning
+    blocker.hold.set()
+    assert blocker.blocked.wait(5)
+    # the main thread notices within its stall window, stops the motors and pings no more
+    assert wait_until(lambda: not any(emulator.state()["motors"]), 5)
+    time.sleep(0.1)
+    count = len(grams.having("WATCHDOG"))
+    time.sleep(1.0)
+    assert len(grams.having("WATCHDOG")) == count
+    blocker.release.set()
+    blocker.hold.clear()
+    assert wait_until(lambda: len(grams.having("WATCHDOG")) > count, 5)
+
+
+def test_camera_loss_stops_the_motors_on_the_very_next_tick():
+    config = load_text(CONFIG)
+    robot = open_robot("emulator")
+    try:
+        slot = LatestSlot()
+        actuator = Actuator(robot, config.robot, config.pid)
+        pipeline = Pipeline(slot, DetectorPool(config.detectors, 1), config.behaviours,
+                            Arbiter(config.robot, config.pid, robot.identify.motors), actuator, PipelineStats(),
+                            config.pipeline)
+        image, _ = render(Scene([Ball((60, 120), 25, "red")]), (320, 240))
+        for seq in range(5):
+            slot.set_camera(True)
+            decision = pipeline.step(Frame(image, time.monotonic(), seq))
+            time.sleep(0.02)
+        left, right = decision.motors[:2]
+        assert left < 0 < right  # ball on the left: turning left
+        slot.set_camera(False)
+        decision = pipeline.step(None)
+        assert decision.motors == (0, 0, 0, 0)
+        emulator = robot.backend
+        assert wait_until(lambda: emulator.state()["motors"] == [0, 0, 0, 0], 2)
+        assert emulator.received_of("SET_MOTORS")[-1].msg.values == (0, 0, 0, 0)
+    finally:
+        robot.close()
