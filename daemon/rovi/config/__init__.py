@@ -7,6 +7,7 @@ ConfigError, before anything (camera, serial port) is opened.
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -81,8 +82,13 @@ def from_source(src: Source) -> Config:
     detectors_raw = raw_detectors if isinstance(raw_detectors, dict) else {}
     config.behaviours = build_behaviours(data.get("behaviours"), Env(config.robot, config.pid), ctx, detectors_raw)
     if ctx.problems:
-        raise ConfigError(ctx.problems)
+        raise ConfigError(sorted(ctx.problems, key=_line_of))  # read like the file, top to bottom
     return config
+
+
+def _line_of(problem: str) -> int:
+    match = re.match(r"[^:]*:(\d+):", problem)
+    return int(match.group(1)) if match else 0
 
 
 def load_config(path: str | os.PathLike) -> Config:
