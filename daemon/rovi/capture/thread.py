@@ -39,6 +39,11 @@ class LatestSlot:
             self._version += 1
             self._cond.notify_all()
 
+    @property
+    def pending(self) -> bool:
+        """A frame waits to be taken."""
+        return self._frame is not None
+
     def set_camera(self, ok: bool) -> None:
         with self._cond:
             self.camera_ok = ok
