@@ -148,3 +148,20 @@ def check_size(size, where: str) -> tuple[int, int] | None:
             or not all(isinstance(v, int) and v > 0 for v in size)):
         raise ConfigError(f"{where}size: expected [width, height] in pixels, got {size!r}")
     return int(size[0]), int(size[1])
+
+
+class ColorMasks:
+    """The whole preprocessing of a colour detector: shrink, blur, classify, clean."""
+
+    def __init__(self, ranges, size=None, blur: int = 3, open_size: int = 3, close_size: int = 0):
+        self.classifier = ColorClassifier(ranges)
+        self.size, self.blur, self.open, self.close = size, blur, open_size, close_size
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.classifier.names
+
+    def __call__(self, bgr: np.ndarray) -> tuple[Shrunk, dict[str, np.ndarray]]:
+        small = shrink(bgr, self.size, self.blur)
+        bits = self.classifier.bits(small.image)
+        return small, {name: clean(self.classifier.mask(bits, name), self.open, self.close) for name in self.names}

@@ -1,0 +1,97 @@
+"""Two-colour angle: the direction from one coloured object to another, 0-360 degrees.
+
+Config (``detectors.angle``)::
+
+    angle:
+      thresholds: lab.yaml
+      colors: [red, green]     # from, to
+      size: [320, 240]
+      blur: 3
+      open: 3
+      min_area: 200            # full-frame px^2
+
+The angle is measured like a compass rose drawn on the image: 0 degrees points right (+x),
+90 up, 180 left, 270 down (counter-clockwise as seen, image y pointing down). Uses the
+largest blob of each colour; nothing is reported unless both are seen.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+from rovi.vision import thresholds
+from rovi.vision.base import Detection, Detector, as_bgr, params_from_dict, register
+from rovi.vision.color import ColorBlob, ColorDetector
+
+
+@dataclass(slots=True)
+class AngleDetection(Detection):
+    angle_deg: float = 0.0
+    distance_px: float = 0.0
+    points: list[tuple[float, float]] = field(default_factory=list)  # from, to centres
+
+
+def blob_detector(ranges, size, blur: int, open_size: int, min_area: float) -> ColorDetector:
+    """A ColorDetector that reports each colour's largest blob only, untracked and unvoted."""
+    return ColorDetector(ColorDetector.Params(colors=[r.name for r in ranges], size=size, blur=blur, open=open_size,
+                                              min_area=min_area, max_blobs=1, vote_frames=0), ranges)
+
+
+@register
+class AngleDetector(Detector):
+    name = "angle"
+
+    @dataclass
+    class Params:
+        thresholds: str = "lab.yaml"
+        colors: list[str] = field(default_factory=lambda: ["red", "green"])
+        space: str | None = None
+        size: list[int] | None = field(default_factory=lambda: [320, 240])
+        blur: int = 3
+        open: int = 3
+        min_area: float = 200.0
+
+        def __post_init__(self):
+            if len(self.colors) != 2 or self.colors[0] == self.colors[1]:
+                raise ValueError(f"colors: expected two different colours [from, to], got {self.colors!r}")
+
+    def __init__(self, params: "AngleDetector.Params | None" = None, ranges=None):
+        super().__init__(params)
+        p = self.params
+        if ranges is None:
+            ranges = thresholds.for_detector(p.thresholds, p.colors, p.space, None, ("detectors", self.name))
+        self.blobs = blob_detector(ranges, p.size, p.blur, p.open, p.min_area)
+
+    @classmethod
+    def from_config(cls, values: dict[str, Any], locate=None, path: tuple[str, ...] = ()) -> "AngleDetector":
+        params = params_from_dict(cls.Params, values, locate=locate, path=path)
+        return cls(params, thresholds.for_detector(params.thresholds, params.colors, params.space, locate, path))
+
+    def detect(self, frame: np.ndarray) -> list[AngleDetection]:
+        first, second = self.params.colors
+        by_color = {b.color: b for b in self.blobs.detect(frame) if isinstance(b, ColorBlob)}
+        if first not in by_color or second not in by_color:
+            return []
+        (ax, ay), (bx, by) = by_color[first].center, by_color[second].center
+        angle = math.degrees(math.atan2(-(by - ay), bx - ax)) % 360.0
+        xs = [v for b in (by_color[first], by_color[second]) for v in (b.bbox[0], b.bbox[0] + b.bbox[2])]
+        ys = [v for b in (by_color[first], by_color[second]) for v in (b.bbox[1], b.bbox[1] + b.bbox[3])]
+        return [AngleDetection(self.name, f"{first}->{second}", ((ax + bx) / 2, (ay + by) / 2),
+                               (min(xs), min(ys), max(xs) - min(xs), max(ys) - min(ys)),
+                               angle_deg=angle, distance_px=math.hypot(bx - ax, by - ay),
+                               points=[(ax, ay), (bx, by)])]
+
+    def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
+        out = as_bgr(frame).copy()
+        for d in detections:
+            if isinstance(d, AngleDetection):
+                (ax, ay), (bx, by) = d.points
+                cv2.arrowedLine(out, (round(ax), round(ay)), (round(bx), round(by)), (0, 255, 255), 2)
+                cv2.putText(out, f"{d.angle_deg:.1f} deg", (round(d.center[0]), round(d.center[1]) - 8),
+                            cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 255, 255), 2, cv2.LINE_AA)
+        return out

@@ -1,0 +1,112 @@
+"""Circles: Hough transform on colour masks (the red/green/yellow circle seeds).
+
+Config (``detectors.circles``)::
+
+    circles:
+      thresholds: lab.yaml
+      colors: [red, green, yellow]
+      size: [320, 240]         # processing size; results in full-frame pixels
+      blur: 3
+      open: 3
+      min_radius: 8            # full-frame px
+      max_radius: 0            # full-frame px, 0 = no limit
+      min_dist: 20             # full-frame px between centres
+      method: alt              # alt (HOUGH_GRADIENT_ALT, accurate on clean masks) or gradient
+      param1: 300              # Canny high threshold
+      param2: 0.85             # alt: circle perfectness 0-1; gradient: accumulator votes
+      max_circles: 8           # per colour
+
+The masks are smoothed before the transform so their staircase edges give clean gradients.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+from rovi.vision import masks, thresholds
+from rovi.vision.base import Detection, Detector, as_bgr, params_from_dict, register
+from rovi.vision.color import DRAW_BGR
+
+METHODS = {"alt": cv2.HOUGH_GRADIENT_ALT, "gradient": cv2.HOUGH_GRADIENT}
+
+
+@dataclass(slots=True)
+class CircleDetection(Detection):
+    color: str = ""
+    radius: float = 0.0
+
+
+@register
+class CirclesDetector(Detector):
+    name = "circles"
+
+    @dataclass
+    class Params:
+        thresholds: str = "lab.yaml"
+        colors: list[str] = field(default_factory=lambda: ["red", "green", "yellow"])
+        space: str | None = None
+        size: list[int] | None = field(default_factory=lambda: [320, 240])
+        blur: int = 3
+        open: int = 3
+        min_radius: float = 8.0
+        max_radius: float = 0.0
+        min_dist: float = 20.0
+        method: str = "alt"
+        param1: float = 300.0
+        param2: float = 0.85
+        max_circles: int = 8
+
+        def __post_init__(self):
+            masks.check_size(self.size, "")
+            if self.method not in METHODS:
+                raise ValueError(f"method: {self.method!r} is not one of {', '.join(METHODS)}")
+            if self.min_radius < 0 or (self.max_radius and self.max_radius < self.min_radius):
+                raise ValueError("max_radius: must be 0 (no limit) or at least min_radius")
+            if self.min_dist <= 0:
+                raise ValueError("min_dist: must be positive")
+
+    def __init__(self, params: "CirclesDetector.Params | None" = None, ranges=None):
+        super().__init__(params)
+        p = self.params
+        if ranges is None:
+            ranges = thresholds.for_detector(p.thresholds, p.colors, p.space, None, ("detectors", self.name))
+        self.masks = masks.ColorMasks(ranges, masks.check_size(p.size, ""), p.blur, p.open)
+
+    @classmethod
+    def from_config(cls, values: dict[str, Any], locate=None, path: tuple[str, ...] = ()) -> "CirclesDetector":
+        params = params_from_dict(cls.Params, values, locate=locate, path=path)
+        return cls(params, thresholds.for_detector(params.thresholds, params.colors, params.space, locate, path))
+
+    def detect(self, frame: np.ndarray) -> list[CircleDetection]:
+        p = self.params
+        small, by_color = self.masks(as_bgr(frame))
+        scale = (small.scale_x + small.scale_y) / 2
+        found: list[CircleDetection] = []
+        for name, mask in by_color.items():
+            if not cv2.countNonZero(mask):
+                continue
+            smooth = cv2.GaussianBlur(cv2.threshold(mask, 0, 255, cv2.THRESH_BINARY)[1], (5, 5), 1.5)
+            circles = cv2.HoughCircles(smooth, METHODS[p.method], 1.5 if p.method == "alt" else 1.2,
+                                       p.min_dist / scale, param1=p.param1, param2=p.param2,
+                                       minRadius=int(p.min_radius / scale), maxRadius=int(p.max_radius / scale))
+            if circles is None:
+                continue
+            for x, y, r in circles.reshape(-1, 3)[: p.max_circles]:
+                cx, cy, rr = x * small.scale_x, y * small.scale_y, r * scale
+                found.append(CircleDetection(self.name, name, (float(cx), float(cy)),
+                                             (round(cx - rr), round(cy - rr), round(2 * rr), round(2 * rr)),
+                                             color=name, radius=float(rr)))
+        return found
+
+    def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
+        out = as_bgr(frame).copy()
+        for d in detections:
+            if isinstance(d, CircleDetection) and d.center:
+                color = DRAW_BGR.get(d.color, (255, 0, 255))
+                cv2.circle(out, (round(d.center[0]), round(d.center[1])), round(d.radius), color, 2)
+                cv2.circle(out, (round(d.center[0]), round(d.center[1])), 2, color, -1)
+        return out

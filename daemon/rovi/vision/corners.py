@@ -1,0 +1,83 @@
+"""Harris corners: strong corners of the grey image, best first.
+
+Config (``detectors.corners``)::
+
+    corners:
+      max_corners: 50
+      quality: 0.01            # keep corners with a response above this share of the best one
+      min_distance: 10         # full-frame px between corners
+      block_size: 3            # neighbourhood of the structure tensor
+      k: 0.04                  # Harris free parameter
+      size: []                 # processing size, [] = full frame
+      subpixel: true           # refine to sub-pixel positions (cornerSubPix)
+
+Each corner is a detection labelled ``corner`` with its centre; ``rank`` 0 is the strongest.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from rovi.vision import masks
+from rovi.vision.base import Detection, Detector, as_bgr, register
+
+_SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 20, 0.03)
+
+
+@dataclass(slots=True)
+class CornerDetection(Detection):
+    rank: int = 0
+
+
+@register
+class CornersDetector(Detector):
+    name = "corners"
+
+    @dataclass
+    class Params:
+        max_corners: int = 50
+        quality: float = 0.01
+        min_distance: float = 10.0
+        block_size: int = 3
+        k: float = 0.04
+        size: list[int] | None = None
+        subpixel: bool = True
+
+        def __post_init__(self):
+            masks.check_size(self.size, "")
+            if self.max_corners < 1:
+                raise ValueError("max_corners: must be at least 1")
+            if not 0 < self.quality < 1:
+                raise ValueError("quality: must be between 0 and 1")
+            if self.block_size < 2:
+                raise ValueError("block_size: must be at least 2")
+
+    def __init__(self, params: "CornersDetector.Params | None" = None):
+        super().__init__(params)
+        self.size = masks.check_size(self.params.size, "")
+
+    def detect(self, frame: np.ndarray) -> list[CornerDetection]:
+        p = self.params
+        bgr = as_bgr(frame)
+        small = masks.shrink(bgr, self.size)
+        grey = cv2.cvtColor(small.image, cv2.COLOR_BGR2GRAY)
+        if min(grey.shape) < p.block_size + 2:
+            return []
+        points = cv2.goodFeaturesToTrack(grey, p.max_corners, p.quality, p.min_distance / small.scale_x,
+                                         blockSize=p.block_size, useHarrisDetector=True, k=p.k)
+        if points is None:
+            return []
+        if p.subpixel:
+            points = cv2.cornerSubPix(grey, points.astype(np.float32), (3, 3), (-1, -1), _SUBPIX)
+        return [CornerDetection(self.name, "corner", (float(x * small.scale_x), float(y * small.scale_y)), rank=i)
+                for i, (x, y) in enumerate(points.reshape(-1, 2))]
+
+    def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
+        out = as_bgr(frame).copy()
+        for d in detections:
+            if isinstance(d, CornerDetection) and d.center:
+                cv2.circle(out, (round(d.center[0]), round(d.center[1])), 4, (0, 0, 255), 1, cv2.LINE_AA)
+        return out

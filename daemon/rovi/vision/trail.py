@@ -1,0 +1,101 @@
+"""Trail: the recent path of one coloured object, for drawing or gesture-like behaviours.
+
+Config (``detectors.trail``)::
+
+    trail:
+      thresholds: lab.yaml
+      color: red
+      seconds: 2.0             # how much history to keep
+      max_points: 64
+      size: [320, 240]
+      blur: 3
+      open: 3
+      min_area: 200            # full-frame px^2
+
+Follows the largest blob of the colour; each frame adds its centre with the time of the
+call. While the trail holds points it is reported, with ``center`` the latest position
+(None while the object is out of sight).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import cv2
+import numpy as np
+
+from rovi.vision import thresholds
+from rovi.vision.angle import blob_detector
+from rovi.vision.base import Detection, Detector, as_bgr, params_from_dict, register
+from rovi.vision.color import DRAW_BGR, ColorBlob
+
+
+@dataclass(slots=True)
+class TrailDetection(Detection):
+    points: list[tuple[float, float]] = field(default_factory=list)  # oldest first
+    ages_s: list[float] = field(default_factory=list)  # seconds since each point
+    length_px: float = 0.0
+
+
+@register
+class TrailDetector(Detector):
+    name = "trail"
+
+    @dataclass
+    class Params:
+        thresholds: str = "lab.yaml"
+        color: str = "red"
+        space: str | None = None
+        seconds: float = 2.0
+        max_points: int = 64
+        size: list[int] | None = field(default_factory=lambda: [320, 240])
+        blur: int = 3
+        open: int = 3
+        min_area: float = 200.0
+
+        def __post_init__(self):
+            if not self.seconds > 0:
+                raise ValueError("seconds: must be positive")
+            if self.max_points < 2:
+                raise ValueError("max_points: must be at least 2")
+
+    def __init__(self, params: "TrailDetector.Params | None" = None, ranges=None,
+                 clock: Callable[[], float] = time.monotonic):
+        super().__init__(params)
+        p = self.params
+        if ranges is None:
+            ranges = thresholds.for_detector(p.thresholds, [p.color], p.space, None, ("detectors", self.name), "color")
+        self.blobs = blob_detector(ranges, p.size, p.blur, p.open, p.min_area)
+        self.clock = clock
+        self.history: deque[tuple[float, float, float]] = deque(maxlen=p.max_points)
+
+    @classmethod
+    def from_config(cls, values: dict[str, Any], locate=None, path: tuple[str, ...] = ()) -> "TrailDetector":
+        params = params_from_dict(cls.Params, values, locate=locate, path=path)
+        return cls(params, thresholds.for_detector(params.thresholds, [params.color], params.space, locate, path, "color"))
+
+    def detect(self, frame: np.ndarray) -> list[TrailDetection]:
+        now = self.clock()
+        blob = next((b for b in self.blobs.detect(frame) if isinstance(b, ColorBlob)), None)
+        if blob is not None:
+            self.history.append((now, *blob.center))
+        while self.history and now - self.history[0][0] > self.params.seconds:
+            self.history.popleft()
+        if not self.history:
+            return []
+        points = [(x, y) for _, x, y in self.history]
+        length = sum(math.dist(a, b) for a, b in zip(points, points[1:]))
+        return [TrailDetection(self.name, self.params.color, blob.center if blob else None, blob.bbox if blob else None,
+                               points=points, ages_s=[now - t for t, _, _ in self.history], length_px=length)]
+
+    def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
+        out = as_bgr(frame).copy()
+        for d in detections:
+            if isinstance(d, TrailDetection) and len(d.points) > 1:
+                pts = np.round(np.array(d.points)).astype(np.int32)
+                cv2.polylines(out, [pts], False, DRAW_BGR.get(d.label, (255, 0, 255)), 2)
+        return out

@@ -1,0 +1,126 @@
+"""Watershed: split touching blobs of one colour into separate, counted objects.
+
+Config (``detectors.watershed``)::
+
+    watershed:
+      thresholds: lab.yaml
+      color: red
+      size: [320, 240]
+      blur: 3
+      open: 3
+      min_area: 200            # full-frame px^2 per object
+      min_distance: 10         # full-frame px: object centres closer than this merge
+      min_depth: 3             # full-frame px: a centre must lie this far inside the mask
+
+The distance to the mask's edge peaks once per round object. A peak that lies inside the
+inscribed disc of a higher one belongs to the same object (ridges between overlapping discs
+make such peaks); each remaining peak seeds a marker (a disc of half its depth) and
+``cv2.watershed`` on the frame grows them over the mask, meeting between the objects. Each object is a detection with ``index`` and the frame's ``count``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+from rovi.vision import masks, thresholds
+from rovi.vision.base import Detection, Detector, as_bgr, params_from_dict, register
+from rovi.vision.color import DRAW_BGR
+
+
+@dataclass(slots=True)
+class WatershedDetection(Detection):
+    area: float = 0.0
+    index: int = 0
+    count: int = 0
+
+
+@register
+class WatershedDetector(Detector):
+    name = "watershed"
+
+    @dataclass
+    class Params:
+        thresholds: str = "lab.yaml"
+        color: str = "red"
+        space: str | None = None
+        size: list[int] | None = field(default_factory=lambda: [320, 240])
+        blur: int = 3
+        open: int = 3
+        min_area: float = 200.0
+        min_distance: float = 10.0
+        min_depth: float = 3.0
+
+        def __post_init__(self):
+            masks.check_size(self.size, "")
+            if not self.min_distance > 0:
+                raise ValueError("min_distance: must be positive")
+
+    def __init__(self, params: "WatershedDetector.Params | None" = None, ranges=None):
+        super().__init__(params)
+        p = self.params
+        if ranges is None:
+            ranges = thresholds.for_detector(p.thresholds, [p.color], p.space, None, ("detectors", self.name), "color")
+        self.masks = masks.ColorMasks(ranges, masks.check_size(p.size, ""), p.blur, p.open)
+
+    @classmethod
+    def from_config(cls, values: dict[str, Any], locate=None, path: tuple[str, ...] = ()) -> "WatershedDetector":
+        params = params_from_dict(cls.Params, values, locate=locate, path=path)
+        return cls(params, thresholds.for_detector(params.thresholds, [params.color], params.space, locate, path, "color"))
+
+    def detect(self, frame: np.ndarray) -> list[WatershedDetection]:
+        p = self.params
+        small, by_color = self.masks(as_bgr(frame))
+        mask = cv2.threshold(by_color[p.color], 0, 255, cv2.THRESH_BINARY)[1]
+        if not cv2.countNonZero(mask):
+            return []
+        scale = (small.scale_x + small.scale_y) / 2
+        dist = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
+        centres = _centres(dist, p.min_distance / scale, p.min_depth / scale)
+        markers = np.where(mask > 0, 0, 1).astype(np.int32)  # 1 = background, 0 = to decide
+        for i, (x, y) in enumerate(centres):
+            cv2.circle(markers, (x, y), max(1, int(dist[y, x] / 2)), i + 2, -1)
+        cv2.watershed(small.image, markers)
+        n = len(centres) + 1
+        found = []
+        for label in range(2, n + 1):
+            region = ((markers == label) & (mask > 0)).astype(np.uint8)
+            m = cv2.moments(region, binaryImage=True)
+            area = m["m00"] * small.scale_x * small.scale_y
+            if area <= p.min_area:
+                continue
+            x, y, w, h = cv2.boundingRect(region)
+            found.append(WatershedDetection(
+                self.name, p.color, (m["m10"] / m["m00"] * small.scale_x, m["m01"] / m["m00"] * small.scale_y),
+                (round(x * small.scale_x), round(y * small.scale_y), round(w * small.scale_x), round(h * small.scale_y)),
+                area=area))
+        found.sort(key=lambda d: (d.center[1], d.center[0]))
+        for i, d in enumerate(found):
+            d.index, d.count = i, len(found)
+        return found
+
+    def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
+        out = as_bgr(frame).copy()
+        for d in detections:
+            if isinstance(d, WatershedDetection) and d.bbox:
+                x, y, w, h = d.bbox
+                cv2.rectangle(out, (x, y), (x + w, y + h), DRAW_BGR.get(d.label, (255, 0, 255)), 2)
+                cv2.putText(out, str(d.index + 1), (x + 3, y + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1)
+        return out
+
+
+def _centres(dist: np.ndarray, min_distance: float, min_depth: float) -> list[tuple[int, int]]:
+    """Object centres: local maxima of the edge distance, deepest first, none inside the
+    inscribed disc of a deeper one or nearer than ``min_distance`` to it."""
+    local = dist >= cv2.dilate(dist, masks.kernel(5))
+    ys, xs = np.nonzero(local & (dist >= max(min_depth, 1.0)))
+    kept: list[tuple[int, int]] = []
+    for i in np.argsort(-dist[ys, xs], kind="stable")[:512]:  # ridges of long blobs give many
+        x, y = int(xs[i]), int(ys[i])
+        if all(math.hypot(x - kx, y - ky) > max(min_distance, dist[ky, kx]) for kx, ky in kept):
+            kept.append((x, y))
+    return kept
