@@ -40,6 +40,14 @@ def write_config(tmp_path, text):
     return path
 
 
+def tracking_a_ball_on_the_left(tmp_path, backend, daemon_process):
+    """A daemon up and turning toward a ball that stays on the left of the picture."""
+    daemon = daemon_process(write_config(tmp_path, config_text(backend.pty, SYNTHETIC.format(x=0.2, vx=0.0))))
+    assert daemon.wait_event("ready"), daemon.log()
+    assert wait_until(lambda: turning_left(backend), 15), daemon.log()
+    return daemon
+
+
 def test_ball_moving_left_turns_left_then_stops_when_it_is_gone(tmp_path, backend, daemon_process):
     path = write_config(tmp_path, config_text(backend.pty, SYNTHETIC.format(x=0.45, vx=-0.3)))
     daemon = daemon_process(path)
@@ -78,9 +86,7 @@ def test_camera_failure_stops_the_motors_and_recovery_resumes(tmp_path, backend,
 
 
 def test_link_loss_reconnects_and_handshakes_again(tmp_path, backend, daemon_process):
-    daemon = daemon_process(write_config(tmp_path, config_text(backend.pty, SYNTHETIC.format(x=0.2, vx=0.0))))
-    assert daemon.wait_event("ready"), daemon.log()
-    assert wait_until(lambda: turning_left(backend), 15), daemon.log()
+    daemon = tracking_a_ball_on_the_left(tmp_path, backend, daemon_process)
     backend.command({"cmd": "silent", "on": True})
     assert daemon.wait_event("link_down", timeout=20), daemon.log()
     backend.command({"cmd": "silent", "on": False})
@@ -93,9 +99,7 @@ def test_link_loss_reconnects_and_handshakes_again(tmp_path, backend, daemon_pro
 
 
 def test_sigterm_sends_stop_acked_before_exit(tmp_path, backend, daemon_process):
-    daemon = daemon_process(write_config(tmp_path, config_text(backend.pty, SYNTHETIC.format(x=0.2, vx=0.0))))
-    assert daemon.wait_event("ready"), daemon.log()
-    assert wait_until(lambda: turning_left(backend), 15), daemon.log()
+    daemon = tracking_a_ball_on_the_left(tmp_path, backend, daemon_process)
     os.kill(daemon.proc.pid, signal.SIGTERM)
     assert daemon.proc.wait(15) == 0, daemon.log()
     assert "STOP acked" in daemon.events("stopped")[0]
