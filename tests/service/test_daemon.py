@@ -164,3 +164,19 @@ def test_camera_loss_stops_the_motors_on_the_very_next_tick():
         assert emulator.received_of("SET_MOTORS")[-1].msg.values == (0, 0, 0, 0)
     finally:
         robot.close()
+
+
+def test_a_crashed_pipeline_stops_the_motors_and_exits_1(tmp_path):
+    config = load_text(CONFIG, str(tmp_path / "rovi.yaml"))
+    daemon = Daemon(config, notifier=Notifier({}))
+    daemon.start()
+    emulator = daemon.robot.backend
+    assert wait_until(lambda: any(emulator.state()["motors"]), 5)
+
+    def broken(proposals, t):  # an arbiter bug: the exception escapes the pipeline thread
+        raise RuntimeError("arbiter bug")
+
+    daemon.pipeline.arbiter.decide = broken
+    assert daemon.run(duration=30) == 1
+    assert daemon.exit_reason == "pipeline crashed"
+    assert emulator.received_of("STOP") and emulator.state()["motors"] == [0, 0, 0, 0]

@@ -15,7 +15,6 @@ from typing import Callable
 
 from rovi.capture import Frame, FrameSource
 from rovi.config.schema import CameraConfig
-from rovi.errors import CaptureError
 
 log = logging.getLogger("rovi.capture")
 
@@ -99,14 +98,14 @@ class CaptureThread(threading.Thread):
                 try:
                     self.source.open()
                     self._opened = True
-                except CaptureError as exc:
+                except Exception as exc:  # CaptureError, or cv2.error from a confused driver
                     log.debug("camera reopen failed: %s (next try in %.1f s)", exc, delay)
                     self._halt.wait(delay)
                     delay = min(delay * 2, self.cfg.retry_max_s)
                     continue
             try:
                 image = self.source.read()
-            except CaptureError as exc:
+            except Exception as exc:  # CaptureError, or cv2.error from a confused driver
                 self._opened = False
                 self.source.close()
                 self.slot.set_camera(False)

@@ -14,6 +14,9 @@ from rovi.motion.behaviour import Proposal
 from rovi.motion.kinematics import Kinematics, Twist, WheelCommand, make_kinematics
 
 
+TICKS_MAX = 32767  # SET_MOTORS carries int16 ticks/s
+
+
 @dataclass(frozen=True, slots=True)
 class Decision:
     source: str  # the winning behaviour, or "none"
@@ -51,7 +54,7 @@ class Drive:
         for speed, channel, inverted in zip(wheels.speeds, self.robot.motor_map, self.invert):
             speed = -speed if inverted else speed
             if self.ticks:
-                out[channel] = int(round(speed * self._ticks_per_m))
+                out[channel] = int(round(_clamp(speed * self._ticks_per_m, TICKS_MAX)))
             else:
                 out[channel] = int(round(_clamp(speed / self.robot.max_wheel_speed_mps, 1.0) * 255))
         return tuple(out)

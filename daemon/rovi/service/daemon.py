@@ -141,12 +141,15 @@ class Daemon:
         return f"{state}; {s.fps:.1f} fps, latency p50 {s.p50_ms:.1f} ms p99 {s.p99_ms:.1f} ms; link {link}"
 
     def run(self, duration: float | None = None, on_stats: Callable[[Summary], None] | None = None) -> int:
-        """Serve until a signal, ``request_stop`` or ``duration`` seconds; always ends with STOP."""
+        """Serve until a signal, ``request_stop`` or ``duration`` seconds; always ends with STOP.
+
+        Returns 0, or 1 when the pipeline crashed (so systemd's Restart=on-failure starts us again).
+        """
         try:
             self._serve(duration, on_stats)
         finally:
             self.shutdown()
-        return 0
+        return 1 if self.pipeline is not None and self.pipeline.crash is not None else 0
 
     def _serve(self, duration, on_stats) -> None:
         cfg = self.config
@@ -160,6 +163,9 @@ class Daemon:
             now = time.monotonic()
             if duration is not None and now - start >= duration:
                 self.request_stop("duration")
+                break
+            if not self.pipeline.is_alive():
+                self.request_stop("pipeline crashed")
                 break
             ticks = self.stats.ticks
             if ticks != last_ticks and self.pipeline.is_alive():

@@ -48,6 +48,7 @@ class Pipeline(threading.Thread):
         self.decision: Decision | None = None
         self._broken: set[str] = set()
         self._camera_ok = True
+        self.crash: Exception | None = None
 
     def stop(self, timeout: float = 2.0) -> None:
         self._halt.set()
@@ -56,11 +57,15 @@ class Pipeline(threading.Thread):
 
     def run(self) -> None:
         period = 1.0 / self.cfg.tick_hz
-        while not self._halt.is_set():
-            frame = self.slot.take(timeout=period)
-            if self._halt.is_set():
-                break
-            self.step(frame)
+        try:
+            while not self._halt.is_set():
+                frame = self.slot.take(timeout=period)
+                if self._halt.is_set():
+                    break
+                self.step(frame)
+        except Exception as exc:  # the daemon sees the thread gone, stops the motors and exits 1
+            self.crash = exc
+            log.exception("pipeline crashed", extra={"ROVI_EVENT": "pipeline_crashed"})
 
     def step(self, frame: Frame | None) -> Decision:
         """One decision; with a frame, its detections first. Public so the benchmark can drive it."""
