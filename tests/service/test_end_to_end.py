@@ -34,6 +34,12 @@ def stopped(backend) -> bool:
     return not any(motors(backend))
 
 
+def command_log(backend):
+    """The commands the backend received, where it keeps a log (the emulator does; the simavr
+    harness reports physical state only)."""
+    return backend.command({"cmd": "log"})["received"] if backend.kind == "emulator" else None
+
+
 def write_config(tmp_path, text):
     path = tmp_path / "rovi.yaml"
     path.write_text(text)
@@ -55,7 +61,9 @@ def test_ball_moving_left_turns_left_then_stops_when_it_is_gone(tmp_path, backen
     assert wait_until(lambda: turning_left(backend), 15), daemon.log()
     assert wait_until(lambda: stopped(backend), 15), daemon.log()  # the ball rolled out of view
     assert daemon.proc.poll() is None
-    log = backend.command({"cmd": "log"})["received"]
+    log = command_log(backend)
+    if log is None:
+        return
     values = [tuple(r["fields"]["values"][:2]) for r in log if r["name"] == "SET_MOTORS"]
     assert any(left < 0 < right for left, right in values)
     assert not any(left > 0 > right for left, right in values)  # never turned right: the ball was always left
@@ -103,8 +111,10 @@ def test_sigterm_sends_stop_acked_before_exit(tmp_path, backend, daemon_process)
     os.kill(daemon.proc.pid, signal.SIGTERM)
     assert daemon.proc.wait(15) == 0, daemon.log()
     assert "STOP acked" in daemon.events("stopped")[0]
-    log = backend.command({"cmd": "log"})["received"]
+    assert stopped(backend)
+    log = command_log(backend)
+    if log is None:
+        return
     first_stop = next(i for i, r in enumerate(log) if r["name"] == "STOP")
     assert log[first_stop]["result"] == 0  # executed (OK)
     assert not [r for r in log[first_stop:] if r["name"] == "SET_MOTORS"]  # nothing moved after STOP
-    assert stopped(backend)
