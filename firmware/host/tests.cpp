@@ -324,10 +324,7 @@ static void test_no_session() {
   Ping ping;
   ping.nonce = 0xCAFE;
   r = cmd(ping, 6);
-  const Reply* pong = find(r, MsgId::PONG);
-  CHECK(pong != nullptr);
-  Pong p;
-  CHECK(pong && p.decode(pong->p.data(), (uint8_t)pong->p.size()) && p.nonce == 0xCAFE);
+  CHECK(find(r, MsgId::PONG) == nullptr && ack_of(r).result == Result::NO_SESSION);
   CHECK(link_state().expected == 0);
 }
 
@@ -494,9 +491,9 @@ static void test_limits() {
   sv.servos[1] = {1, 499, 0};
   r = cmd(sv, 6);
   CHECK(ack_of(r).result == Result::RANGE && hal.servo_moves == 0);
-  sv.servos[1] = {SERVO_COUNT, 1500, 0};
+  sv.servos[1] = {SERVO_COUNT, 2600, 0};
   r = cmd(sv, 7);
-  CHECK(ack_of(r).result != Result::OK && hal.servo_moves == 0);
+  CHECK(ack_of(r).result == Result::UNSUPPORTED && hal.servo_moves == 0);
   sv.servos[1] = {7, 2500, 300};
   r = cmd(sv, 8);
   CHECK(ack_of(r).result == Result::OK && hal.servo_moves == 2);
@@ -563,25 +560,33 @@ static void test_deadman() {
   link_poll();
   CHECK(link_state().deadman_trips == 1 && hal.motor_stops == stops + 1);
 
+  current = "an idle expiry is not a trip";
+  Ping idle;
+  idle.nonce = 0;
+  cmd(idle, 2);
+  hal.now_ms += 1000;
+  link_poll();
+  CHECK(link_state().deadman_trips == 1 && link_state().deadman_stopped);
+
   current = "deadman is not latched";
   Ping ping;
   ping.nonce = 0;
-  cmd(ping, 2);
+  cmd(ping, 3);
   CHECK(link_state().deadman_stopped);
-  std::vector<Reply> r = cmd(motors(MotorMode::PWM, {80}), 3);
+  std::vector<Reply> r = cmd(motors(MotorMode::PWM, {80}), 4);
   CHECK(ack_of(r).result == Result::OK && hal.motor_values[0] == 80 && !link_state().deadman_stopped);
 
   current = "any good frame feeds the deadman";
   for (int i = 0; i < 10; i++) {
     hal.now_ms += 200;
-    cmd(motors(MotorMode::PWM, {80}), 3);  // duplicate: not executed, still a valid frame
+    cmd(motors(MotorMode::PWM, {80}), 4);  // duplicate: not executed, still a valid frame
   }
   CHECK(link_state().deadman_trips == 1 && hal.motor_values[0] == 80);
 
   current = "bad frames do not feed the deadman";
   for (int i = 0; i < 3; i++) {
     hal.now_ms += 100;
-    put(motors(MotorMode::PWM, {80}), 4);
+    put(motors(MotorMode::PWM, {80}), 5);
     hal.rx[2] ^= 0x80;  // corrupt the seq byte: bad CRC
     link_poll();
     drain();

@@ -4,10 +4,12 @@
 namespace rovi {
 
 uint16_t crc16(const uint8_t* p, uint8_t n, uint16_t crc) {
-  // Bitwise rather than a 512-byte table: flash and RAM matter more than speed at <= 62 bytes.
+  // The byte-at-a-time form of the reflected 0x1021 CRC (avr-libc's _crc_ccitt_update written
+  // in C): no table in RAM or flash and a few shifts per byte instead of eight iterations.
   while (n--) {
-    crc ^= *p++;
-    for (uint8_t b = 0; b < 8; b++) crc = (crc & 1) ? (uint16_t)((crc >> 1) ^ 0x8408) : (uint16_t)(crc >> 1);
+    uint8_t d = (uint8_t)(*p++ ^ (uint8_t)crc);
+    d = (uint8_t)(d ^ (uint8_t)(d << 4));
+    crc = (uint16_t)((((uint16_t)d << 8) | (crc >> 8)) ^ (uint8_t)(d >> 4) ^ ((uint16_t)d << 3));
   }
   return crc;
 }

@@ -1,14 +1,18 @@
 // link.cpp: the session of the rovi link, exactly as protocol/PROTOCOL.md describes it.
 //
 // Choices where PROTOCOL.md is silent (the firmware is the reference for the emulator):
-// * Before the first HELLO there is no sequence: STOP is executed, PING answered with PONG and
-//   every other command refused with ACK NO_SESSION, none of them moving `expected` (0).
+// * Before the first HELLO there is no sequence: STOP is executed and every other command
+//   (PING too) is refused with ACK NO_SESSION, none of them moving `expected` (0).
 // * STOP accepts any latch value; non-zero latches (safety first, it is never refused).
 // * SET_MOTORS: channels not in the list are set to 0 (a setpoint is the whole state).
 // * RESET_ENCODERS ignores mask bits beyond the board's encoders (it moves nothing).
 // * A refused command (SHUTDOWN, RANGE, UNSUPPORTED, NO_SESSION) counts in `dropped`, as does a
 //   frame ahead of sequence; a duplicate does not (it was executed once).
 // * Every HELLO stops the motors: a new session starts from rest.
+// * A deadman expiry always sets STATUS flag bit0 but counts in `deadman_trips` only when it
+//   stopped a motor that was running (an idle host is not a fault).
+// * Refusal order: a channel the board lacks (UNSUPPORTED) before a value out of range (RANGE).
+//   SONAR_RGB is UNSUPPORTED when no sonar answered at boot.
 #include "link.h"
 #include "board.h"
 #include "hal.h"
@@ -130,8 +134,8 @@ void on_hello(uint8_t seq, const uint8_t* p, uint8_t len) {
 uint8_t on_set_motors(const uint8_t* p, uint8_t len) {
   SetMotors m;
   m.decode(p, len);
-  if (m.mode != MotorMode::PWM && m.mode != MotorMode::TICKS) return Result::RANGE;
   if (m.values_count > MOTOR_COUNT) return Result::UNSUPPORTED;
+  if (m.mode != MotorMode::PWM && m.mode != MotorMode::TICKS) return Result::RANGE;
   int16_t values[MAX_MOTORS];
   for (uint8_t i = 0; i < MAX_MOTORS; i++) values[i] = 0;
   for (uint8_t i = 0; i < m.values_count; i++) {
@@ -168,7 +172,6 @@ uint8_t on_set_rgb(const uint8_t* p, uint8_t len) {
   SetRgb m;
   m.decode(p, len);
   for (uint8_t i = 0; i < m.pixels_count; i++) {
-    if (m.pixels[i].index >= MAX_RGB) return Result::RANGE;
     if (m.pixels[i].index >= RGB_COUNT) return Result::UNSUPPORTED;
   }
   for (uint8_t i = 0; i < m.pixels_count; i++) rgb_set(m.pixels[i].index, m.pixels[i].r, m.pixels[i].g, m.pixels[i].b);
@@ -179,9 +182,10 @@ uint8_t on_set_servos(const uint8_t* p, uint8_t len) {
   SetServos m;
   m.decode(p, len);
   for (uint8_t i = 0; i < m.servos_count; i++) {
-    if (m.servos[i].pulse_us < SERVO_MIN_US || m.servos[i].pulse_us > SERVO_MAX_US) return Result::RANGE;
-    if (m.servos[i].id >= MAX_SERVOS) return Result::RANGE;
     if (m.servos[i].id >= SERVO_COUNT) return Result::UNSUPPORTED;
+  }
+  for (uint8_t i = 0; i < m.servos_count; i++) {
+    if (m.servos[i].pulse_us < SERVO_MIN_US || m.servos[i].pulse_us > SERVO_MAX_US) return Result::RANGE;
   }
   for (uint8_t i = 0; i < m.servos_count; i++) servos_move(m.servos[i].id, m.servos[i].pulse_us, m.servos[i].duration_ms);
   return Result::OK;
@@ -191,6 +195,7 @@ uint8_t on_sonar_rgb(const uint8_t* p, uint8_t len) {
   SonarRgb m;
   m.decode(p, len);
   if (m.mode > SonarRgb::MODE_MAX) return Result::RANGE;
+  if (!st.sonar_present) return Result::UNSUPPORTED;
   // The payload is the register block 0x02..0x0E in order.
   sonar_set_rgb(p);
   return Result::OK;
@@ -252,11 +257,7 @@ void on_frame(uint32_t now) {
     return;
   }
   if (!st.session) {
-    if (id == MsgId::PING) {
-      send_pong(p, len);
-    } else {
-      ack(seq, Result::NO_SESSION);
-    }
+    ack(seq, Result::NO_SESSION);
     return;
   }
   uint8_t behind = (uint8_t)(st.expected - seq);
@@ -281,7 +282,7 @@ void check_deadman(uint32_t now) {
   if (now - st.last_rx_ms < st.link_timeout_ms) return;
   st.deadman_armed = false;
   st.deadman_stopped = true;
-  saturating_inc(st.deadman_trips);
+  if (motors_active()) saturating_inc(st.deadman_trips);
   motors_stop();
 }
 
