@@ -195,9 +195,13 @@ class Daemon:
         motors = list(decision.motors) if decision else []
         lstats = self.robot.stats if self.robot else None
         retrans = lstats.retransmits if lstats else 0
-        event(log, "stats", "stats: %.1f fps, %d frames, %d dropped, latency p50 %.2f ms p99 %.2f ms, overhead %.2f ms, "
-              "link %s (%d retransmits), camera %s, motors %s (%s)", s.fps, s.frames, s.dropped, s.p50_ms, s.p99_ms,
-              s.overhead_ms, link, retrans, self.camera_state, motors, decision.source if decision else "none",
+        stages = "/".join(f"{s.stage_p50_ms.get(n, 0.0):.2f}" for n in ("wait", "detect", "decide", "send"))
+        odo = self.pipeline.odometry if self.pipeline else None
+        pose = f"({odo.pose.x:.2f}, {odo.pose.y:.2f}, {odo.pose.theta:.2f})" if odo else "?"
+        event(log, "stats", "stats: %.1f fps, %d frames, %d dropped, latency p50 %.2f ms p99 %.2f ms "
+              "(wait/detect/decide/send p50 %s ms), overhead %.2f ms, link %s (%d retransmits), camera %s, "
+              "motors %s (%s), pose %s", s.fps, s.frames, s.dropped, s.p50_ms, s.p99_ms, stages, s.overhead_ms, link,
+              retrans, self.camera_state, motors, decision.source if decision else "none", pose,
               rovi_fps=f"{s.fps:.2f}", rovi_latency_p99_ms=f"{s.p99_ms:.2f}", rovi_link=link)
 
     # ------------------------------------------------------------------ stop
