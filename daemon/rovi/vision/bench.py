@@ -1,0 +1,202 @@
+"""``rovi bench vision``: every detector's time per 640x480 frame, against the seed pipelines.
+
+The seed's colour and line pipelines are transcribed below as they were written and timed on
+the same synthetic frames in the same run, interleaved with rovi's detectors so that both
+see the same machine load. OpenCV runs on one thread (``cv2.setNumThreads(1)``) for the
+one-core figures. Results are checked too: the colour detector must find the seed's blobs
+(same colours, centres and radii within half a pixel), and both line pipelines are scored
+against the scene's true line position.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time
+from typing import Any
+
+import cv2
+import numpy as np
+
+from rovi.vision import scene
+from rovi.vision.base import DETECTOR_NAMES, REGISTRY, Detector
+from rovi.vision.color import ColorBlob, ColorDetector
+from rovi.vision.line import SEED_STRIPS, LineDetector
+
+SIZE = (640, 480)
+SEED_COLORS = ("red", "green", "blue")
+
+
+def seed_color(img: np.ndarray, ranges: dict[str, tuple[tuple[int, ...], tuple[int, ...]]]) -> dict[str, tuple]:
+    """Hiwonder seed 004 colour recognition, per colour: (x, y, radius) of the largest blob."""
+    size = (320, 240)
+    img_copy = img.copy()
+    img_h, img_w = img.shape[:2]
+    frame_resize = cv2.resize(img_copy, size, interpolation=cv2.INTER_NEAREST)
+    frame_gb = cv2.GaussianBlur(frame_resize, (3, 3), 3)
+    frame_lab = cv2.cvtColor(frame_gb, cv2.COLOR_BGR2LAB)
+    found = {}
+    for name, (lo, hi) in ranges.items():
+        frame_mask = cv2.inRange(frame_lab, lo, hi)
+        eroded = cv2.erode(frame_mask, cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3)))
+        dilated = cv2.dilate(eroded, cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3)))
+        contours = cv2.findContours(dilated, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[-2]
+        area_max_contour, contour_area_max = None, 0
+        for c in contours:
+            contour_area_temp = math.fabs(cv2.contourArea(c))
+            if contour_area_temp > contour_area_max:
+                contour_area_max = contour_area_temp
+                if contour_area_temp > 50:
+                    area_max_contour = c
+        if area_max_contour is not None:
+            (x, y), radius = cv2.minEnclosingCircle(area_max_contour)
+            found[name] = (x * img_w / size[0], y * img_h / size[1], radius * img_w / size[0])
+    return found
+
+
+SEED_ROIS = ((0.9, 0.92, 0, 1, 0.7), (0.78, 0.80, 0, 1, 0.2), (0.66, 0.68, 0, 1, 0.1))
+
+
+def seed_line(image: np.ndarray, lo: tuple[int, ...], hi: tuple[int, ...]) -> float | None:
+    """Hiwonder's ROS 2 line follower: deflection in degrees, or None when no strip sees the line.
+
+    Kept as written, quirks included: ``w`` is widened by 200 px before the centre is taken,
+    and the weighted sum is divided by all weights (1.0) whether or not a strip saw the line.
+    """
+    centroid_sum = 0
+    h, w = image.shape[:2]
+    w = w + 200
+    for roi in SEED_ROIS:
+        blob = image[int(roi[0] * h):int(roi[1] * h), int(roi[2] * w):int(roi[3] * w)]
+        img_lab = cv2.cvtColor(blob, cv2.COLOR_BGR2LAB)
+        img_blur = cv2.GaussianBlur(img_lab, (3, 3), 3)
+        mask = cv2.inRange(img_blur, lo, hi)
+        eroded = cv2.erode(mask, cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3)))
+        dilated = cv2.dilate(eroded, cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3)))
+        contours = cv2.findContours(dilated, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_TC89_L1)[-2]
+        contour_area = [(c, math.fabs(cv2.contourArea(c))) for c in contours]
+        contour_area = [ca for ca in contour_area if ca[1] > 30]
+        if contour_area:
+            contour = max(contour_area, key=lambda ca: ca[1])[0]
+            box = np.intp(cv2.boxPoints(cv2.minAreaRect(contour)))
+            centroid_sum += (box[0, 0] + box[2, 0]) / 2 * roi[-1]
+    if centroid_sum == 0:
+        return None
+    return math.degrees(-math.atan((centroid_sum / 1.0 - w / 2.0) / (h / 2.0)))
+
+
+def frames(count: int = 12, seed: int = 4) -> list[tuple[np.ndarray, list[scene.Truth]]]:
+    """Busy synthetic frames: three balls, a line track, a traffic light, two polygons."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(count):
+        objects: list[scene.SceneObject] = [
+            scene.LineTrack(float(rng.uniform(-25, 25)), float(rng.uniform(260, 380)), 28.0, "black")]
+        for j, color in enumerate(SEED_COLORS):
+            objects.append(scene.Ball((float(rng.uniform(60 + 170 * j, 170 + 170 * j)), float(rng.uniform(50, 150))),
+                                      float(rng.uniform(20, 40)), color))
+        objects.append(scene.TrafficLight((600.0, 200.0), ("red", "yellow", "green")[i % 3], 12.0))
+        objects.append(scene.Polygon((60.0, 230.0), 35.0, 3 + i % 4, "yellow", float(rng.uniform(0, 60))))
+        out.append(scene.render(scene.Scene(objects, gain=float(rng.uniform(0.85, 1.15)), blur=3, noise=4), SIZE, i))
+    return out
+
+
+def _detectors() -> list[Detector]:
+    built = []
+    for name in DETECTOR_NAMES:
+        try:
+            importlib.import_module(f"rovi.vision.{name}")
+        except ImportError:
+            continue  # a detector whose optional dependency is missing is left out
+        if name in REGISTRY:
+            built.append(REGISTRY[name]())
+    return built
+
+
+def _ms(samples: list[float], q: float) -> float:
+    return round(float(np.percentile(samples, q)) * 1e3, 4) if samples else 0.0
+
+
+def _same(seed: dict[str, tuple], ours: list, tolerance: float = 0.5) -> tuple[bool, float]:
+    largest = {}
+    for b in ours:
+        if isinstance(b, ColorBlob) and b.color not in largest:
+            largest[b.color] = b.circle
+    if set(largest) != set(seed):
+        return False, math.inf
+    worst = max((max(abs(a - b) for a, b in zip(seed[c], largest[c])) for c in seed), default=0.0)
+    return worst <= tolerance, worst
+
+
+def _true_deflection(truth: list[scene.Truth]) -> float:
+    track = next(t.obj for t in truth if isinstance(t.obj, scene.LineTrack))
+    xs = [track.x_at((top + bottom) / 2 * SIZE[1], SIZE) for top, bottom, _ in SEED_STRIPS]
+    cx = sum(x * s[2] for x, s in zip(xs, SEED_STRIPS)) / sum(s[2] for s in SEED_STRIPS)
+    return math.degrees(-math.atan((cx - SIZE[0] / 2) / (SIZE[1] / 2)))
+
+
+def run(args: Any = None) -> dict[str, Any]:
+    iterations = getattr(args, "frames", None) or 600
+    budget = getattr(args, "seconds", None)
+    cv2.setNumThreads(1)
+    scenes = frames()
+    detectors = _detectors()
+    color = next(d for d in detectors if isinstance(d, ColorDetector))
+    line = next(d for d in detectors if isinstance(d, LineDetector))
+    ranges = {r.name: (r.lo, r.hi) for r in color.classifier.ranges}
+    line_range = line.classifier.ranges[0]
+
+    same, worst, seed_err, line_err = True, 0.0, [], []
+    for frame, truth in scenes:  # warm-up (lookup tables) and the result checks
+        ok, diff = _same(seed_color(frame, ranges), color.detect(frame))
+        same, worst = same and ok, max(worst, diff)
+        expected = _true_deflection(truth)
+        theirs, ours = seed_line(frame, line_range.lo, line_range.hi), line.detect(frame)[0]
+        seed_err.append(abs(theirs - expected) if theirs is not None else 90.0)
+        line_err.append(abs(ours.deflection_deg - expected) if not ours.lost else 90.0)
+        for d in detectors:
+            d.detect(frame)
+
+    times: dict[str, list[float]] = {d.name: [] for d in detectors}
+    times.update(seed_color=[], seed_line=[])
+    totals: list[float] = []
+    start = time.perf_counter()
+    for i in range(iterations):
+        frame = scenes[i % len(scenes)][0]
+        t0 = time.perf_counter()
+        seed_color(frame, ranges)
+        t1 = time.perf_counter()
+        seed_line(frame, line_range.lo, line_range.hi)
+        times["seed_color"].append(t1 - t0)
+        times["seed_line"].append(time.perf_counter() - t1)
+        total = 0.0
+        for d in detectors:
+            t = time.perf_counter()
+            d.detect(frame)
+            elapsed = time.perf_counter() - t
+            times[d.name].append(elapsed)
+            total += elapsed
+        totals.append(total)
+        if budget and time.perf_counter() - start > budget:
+            break
+
+    p50 = {name: _ms(samples, 50) for name, samples in times.items()}
+    return {
+        "size": list(SIZE),
+        "frames": len(totals),
+        "threads": 1,
+        "opencv": cv2.__version__,
+        "detectors": {d.name: {"p50_ms": p50[d.name], "p99_ms": _ms(times[d.name], 99)} for d in detectors},
+        "seed_color_ms": p50["seed_color"],
+        "color_ms": p50["color"],
+        "color_speedup": round(p50["seed_color"] / p50["color"], 2),
+        "color_same_results": same,
+        "color_max_diff_px": round(worst, 4),
+        "seed_line_ms": p50["seed_line"],
+        "line_ms": p50["line"],
+        "line_speedup": round(p50["seed_line"] / p50["line"], 2),
+        "seed_line_error_deg": round(float(np.mean(seed_err)), 3),
+        "line_error_deg": round(float(np.mean(line_err)), 3),
+        "all_p50_ms": _ms(totals, 50),
+        "all_p99_ms": _ms(totals, 99),
+    }
