@@ -147,3 +147,12 @@ def test_sonar_stop_has_hysteresis_and_beeps_once():
     assert again.stop and again.beep is None  # still inside the clear distance
     assert sonar.propose(perception(0.3, sonar=350)) is None
     assert sonar.propose(perception(0.4, sonar=None)) is None
+
+
+def test_ackermann_decision_carries_the_steering_servo_pulse():
+    a = arbiter(kinematics="ackermann", max_accel_mps2=100.0, max_alpha_rps2=100.0)
+    a.decide([Proposal("d", 50, vx=0.2, omega=0.5)], 0.0)
+    d = a.decide([Proposal("d", 50, vx=0.2, omega=0.5)], 0.1)
+    steering = a.robot.steering
+    assert d.steer_us > steering.center_us  # left turn: positive angle times positive us_per_rad
+    assert d.steer_us <= steering.center_us + steering.us_per_rad * steering.max_angle_rad + 1
