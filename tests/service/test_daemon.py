@@ -9,7 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from rovi.capture import Frame
+from rovi.capture import Frame, FrameSource
+from rovi.capture.synthetic import SyntheticSource
 from rovi.capture.thread import LatestSlot
 from rovi.config import load_text
 from rovi.link.robot import open_robot
@@ -180,3 +181,52 @@ def test_a_crashed_pipeline_stops_the_motors_and_exits_1(tmp_path):
     assert daemon.run(duration=30) == 1
     assert daemon.exit_reason == "pipeline crashed"
     assert emulator.received_of("STOP") and emulator.state()["motors"] == [0, 0, 0, 0]
+
+
+class WedgedCamera(FrameSource):
+    """A camera whose read blocks while ``wedged`` is set and reports no error (a hung V4L2 DQBUF)."""
+
+    def __init__(self, cfg):
+        super().__init__(cfg)
+        self.inner = SyntheticSource(cfg)
+        self.wedged = threading.Event()
+        self.free = threading.Event()
+
+    def open(self):
+        self.inner.open()
+
+    def read(self):
+        if self.wedged.is_set():
+            self.free.wait(30)
+        return self.inner.read()
+
+
+def test_a_wedged_camera_stops_the_motors_and_the_watchdog(tmp_path):
+    grams = Datagrams(str(tmp_path / "notify"))
+    config = load_text(CONFIG, str(tmp_path / "rovi.yaml"))
+    camera = WedgedCamera(config.camera)
+    notifier = Notifier({"NOTIFY_SOCKET": str(tmp_path / "notify"), "WATCHDOG_USEC": "400000"})
+    daemon = Daemon(config, notifier=notifier, source=camera)
+    daemon.start()
+    thread = threading.Thread(target=daemon.run, daemon=True)
+    thread.start()
+    try:
+        emulator = daemon.robot.backend
+        assert wait_until(lambda: any(emulator.state()["motors"]), 5)
+        camera.wedged.set()
+        assert wait_until(lambda: daemon.camera_state == "lost", 10)
+        assert wait_until(lambda: not any(emulator.state()["motors"]), 2)
+        time.sleep(0.1)
+        count = len(grams.having("WATCHDOG"))
+        time.sleep(1.0)
+        assert len(grams.having("WATCHDOG")) == count
+        assert "camera lost" in grams.having("STATUS")[-1][1]["STATUS"]
+        camera.wedged.clear()
+        camera.free.set()
+        assert wait_until(lambda: len(grams.having("WATCHDOG")) > count, 5)
+        assert wait_until(lambda: any(emulator.state()["motors"]), 5)
+    finally:
+        camera.free.set()
+        daemon.request_stop("test")
+        thread.join(10)
+        grams.close()

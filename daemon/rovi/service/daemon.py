@@ -27,6 +27,7 @@ from rovi.service.logs import event
 from rovi.service.notify import Notifier
 from rovi.service.pipeline import Pipeline
 from rovi.service.stats import PipelineStats, Summary
+from rovi.service.watch import ProgressWatch
 from rovi.vision.pool import DetectorPool
 
 log = logging.getLogger("rovi.daemon")
@@ -157,8 +158,7 @@ class Daemon:
         watchdog = self.notifier.watchdog_s
         period = min(0.5, watchdog / 2 if watchdog else 0.5, cfg.stats.interval_s)
         next_stats = start + cfg.stats.interval_s
-        last_ticks, last_progress, stalled = self.stats.ticks, start, False
-        stall_s = max(STALL_TICKS / cfg.pipeline.tick_hz, 0.5)
+        watch = ProgressWatch(max(STALL_TICKS / cfg.pipeline.tick_hz, 0.5), max(2.0, STALL_TICKS / cfg.camera.fps), start)
         while not self._stop.wait(period):
             now = time.monotonic()
             if duration is not None and now - start >= duration:
@@ -167,19 +167,11 @@ class Daemon:
             if not self.pipeline.is_alive():
                 self.request_stop("pipeline crashed")
                 break
-            ticks = self.stats.ticks
-            if ticks != last_ticks and self.pipeline.is_alive():
-                last_ticks, last_progress = ticks, now
-                if stalled:
-                    stalled = False
-                    event(log, "pipeline_resumed", "pipeline making progress again")
-                if watchdog:
-                    self.notifier.notify(WATCHDOG=1)
-            elif not stalled and now - last_progress > stall_s:
-                stalled = True  # no WATCHDOG=1 from now on: systemd restarts us if this lasts
-                event(log, "pipeline_stalled", "pipeline stalled for %.1f s; motors stopped", now - last_progress,
-                      level=logging.ERROR)
-                self.actuator.stop()
+            verdict = watch.check(now, self.stats.ticks, self.slot.frames, self.slot.camera_ok)
+            for name in verdict.events:
+                self._on_watch_event(name)
+            if verdict.alive and watchdog:
+                self.notifier.notify(WATCHDOG=1)
             summary = None
             if now >= next_stats:
                 next_stats = now + cfg.stats.interval_s
@@ -188,6 +180,23 @@ class Daemon:
                 if on_stats is not None:
                     on_stats(summary)
             self.notifier.notify(STATUS=self.status_text(summary))
+
+    def _on_watch_event(self, name: str) -> None:
+        if name == "pipeline_stalled":  # no WATCHDOG=1 from now on: systemd restarts us if this lasts
+            event(log, name, "pipeline stalled; motors stopped, watchdog pings stop", level=logging.ERROR)
+            self.actuator.stop()  # the link keepalive would otherwise repeat the last motor command
+        elif name == "camera_stalled":
+            event(log, name, "camera delivers no frames but reports no error; motors stopped, watchdog pings stop",
+                  level=logging.ERROR)
+            with self._lock:
+                self.camera_state = "lost"
+            self.slot.set_camera(False)  # the pipeline stops the motors on its next tick
+        elif name == "camera_resumed":
+            with self._lock:
+                self.camera_state = "ok"
+            event(log, name, "camera delivers frames again")
+        else:
+            event(log, name, "pipeline making progress again")
 
     def _log_stats(self, s: Summary) -> None:
         link = self.robot.state if self.robot else "down"
