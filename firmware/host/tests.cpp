@@ -610,8 +610,13 @@ static void test_telemetry_and_acks() {
   hal.encoder_counts[0] = 1234;
   hal.encoder_speeds[1] = -55;
   int encoders = 0, sonars = 0, statuses = 0;
-  for (int t = 0; t < 1000; t++) {
+  // 1010 ms: frames due at the same time go out one per iteration, so the ones due at 2000
+  // are all out by 2010, and nothing else is due before 2020.
+  for (int t = 0; t < 1010; t++) {
     hal.now_ms++;
+    link_poll();
+    // Keep the deadman fed with a duplicate (answered, never executed).
+    if (t % 100 == 0) put(motors(MotorMode::PWM, {}), 0);
     link_poll();
     for (const Reply& x : drain()) {
       encoders += x.id == MsgId::ENCODERS;
@@ -623,10 +628,6 @@ static void test_telemetry_and_acks() {
         CHECK(e.wheels[0].count == 1234 && e.wheels[1].ticks_per_s == -55);
       }
       CHECK(x.seq == 1);
-    }
-    // Keep the deadman fed without sending anything that is acked.
-    if (t % 100 == 0) {
-      cmd(motors(MotorMode::PWM, {}), 0);
     }
   }
   CHECK(encoders == 50 && sonars == 20 && statuses == 2);

@@ -378,8 +378,10 @@ void link_poll() {
   check_deadman(now);
   check_errors();
 
+  // At most one telemetry frame per iteration keeps the longest iteration short; another one
+  // due at the same time goes out in the next iteration, microseconds later.
   bool telemetry_sent = false;
-  for (uint8_t i = 0; i < T_COUNT; i++) {
+  for (uint8_t i = 0; i < T_COUNT && !telemetry_sent; i++) {
     if (!st.session || !st.period_ms[i] || (int32_t)(now - st.due_ms[i]) < 0) continue;
     if (serial_tx_free() < MAX_WIRE_FRAME || !send_telemetry(i, now)) continue;
     telemetry_sent = true;
