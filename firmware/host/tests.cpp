@@ -533,14 +533,21 @@ static void test_limits() {
   r = cmd(s, 14);
   CHECK(ack_of(r).result == Result::OK && hal.sonar_rgb[0] == 1 && hal.sonar_rgb[1] == 255 && hal.sonar_rgb[12] == 20);
 
+  current = "sonar rgb without a sonar";
+  hal.reset();
+  link_init(ResetCause::POWER_ON, false);
+  cmd(hello(), 0);
+  r = cmd(s, 1);
+  CHECK(ack_of(r).result == Result::UNSUPPORTED && hal.sonar_rgb_sets == 0);
+
   current = "SET_PID period limits";
   SetPid pid;
   pid.kp_milli = pid.ki_milli = pid.kd_milli = 1;
   pid.period_ms = 4;
-  r = cmd(pid, 15);
+  r = cmd(pid, 2);
   CHECK(ack_of(r).result == Result::RANGE);
   pid.period_ms = 101;
-  r = cmd(pid, 16);
+  r = cmd(pid, 3);
   CHECK(ack_of(r).result == Result::RANGE && hal.pid[3] == 0);
 }
 
