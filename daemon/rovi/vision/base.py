@@ -68,8 +68,8 @@ def config_dir(locate, path: tuple[str, ...]) -> Path | None:
     """Folder of the config file ``locate`` points into, for files named relative to it."""
     if locate is None:
         return None
-    where = Path(str(locate(path)).rsplit(":", 1)[0])
-    return where.parent if where.is_file() else None
+    name = str(locate(path)).rsplit(":", 1)[0]
+    return None if not name or name.startswith("<") else Path(name).parent
 
 
 class Detector:

@@ -83,20 +83,20 @@ class CirclesDetector(Detector):
 
     def detect(self, frame: np.ndarray) -> list[CircleDetection]:
         p = self.params
-        small, by_color = self.masks(as_bgr(frame))
+        small, boxes = self.masks.regions(as_bgr(frame), margin=4)
         scale = (small.scale_x + small.scale_y) / 2
         found: list[CircleDetection] = []
-        for name, mask in by_color.items():
-            if not cv2.countNonZero(mask):
+        for name, (box, x0, y0) in boxes.items():
+            if box.size == 0 or not cv2.countNonZero(box):
                 continue
-            smooth = cv2.GaussianBlur(cv2.threshold(mask, 0, 255, cv2.THRESH_BINARY)[1], (5, 5), 1.5)
+            smooth = cv2.GaussianBlur(cv2.threshold(box, 0, 255, cv2.THRESH_BINARY)[1], (5, 5), 1.5)
             circles = cv2.HoughCircles(smooth, METHODS[p.method], 1.5 if p.method == "alt" else 1.2,
                                        p.min_dist / scale, param1=p.param1, param2=p.param2,
                                        minRadius=int(p.min_radius / scale), maxRadius=int(p.max_radius / scale))
             if circles is None:
                 continue
             for x, y, r in circles.reshape(-1, 3)[: p.max_circles]:
-                cx, cy, rr = x * small.scale_x, y * small.scale_y, r * scale
+                cx, cy, rr = (x + x0) * small.scale_x, (y + y0) * small.scale_y, r * scale
                 found.append(CircleDetection(self.name, name, (float(cx), float(cy)),
                                              (round(cx - rr), round(cy - rr), round(2 * rr), round(2 * rr)),
                                              color=name, radius=float(rr)))

@@ -124,17 +124,18 @@ def clean(mask: np.ndarray, open_size: int = 0, close_size: int = 0) -> np.ndarr
     return mask
 
 
-def clean_region(mask: np.ndarray, open_size: int = 0, close_size: int = 0) -> tuple[np.ndarray, int, int]:
+def clean_region(mask: np.ndarray, open_size: int = 0, close_size: int = 0, margin: int = 0) -> tuple[np.ndarray, int, int]:
     """``clean`` applied only to the box around the mask's pixels; returns (box, x0, y0).
 
     The box keeps enough empty margin that every erosion and dilation sees the same
     neighbours as on the whole mask, so the result is identical at a fraction of the cost
-    when the colour covers a small part of the frame.
+    when the colour covers a small part of the frame. ``margin`` adds empty border for
+    filters that run on the box afterwards.
     """
     x, y, w, h = cv2.boundingRect(mask)
     if w == 0 or h == 0:
         return mask[:0, :0], 0, 0
-    pad = open_size // 2 + 2 * (close_size // 2) + 1
+    pad = open_size // 2 + 2 * (close_size // 2) + 1 + margin
     x0, y0 = max(0, x - pad), max(0, y - pad)
     box = mask[y0:min(mask.shape[0], y + h + pad), x0:min(mask.shape[1], x + w + pad)]
     return clean(box, open_size, close_size), x0, y0
@@ -162,6 +163,16 @@ class ColorMasks:
         return self.classifier.names
 
     def __call__(self, bgr: np.ndarray) -> tuple[Shrunk, dict[str, np.ndarray]]:
+        """The frame at processing size and each colour's cleaned mask."""
         small = shrink(bgr, self.size, self.blur)
         bits = self.classifier.bits(small.image)
         return small, {name: clean(self.classifier.mask(bits, name), self.open, self.close) for name in self.names}
+
+    def regions(self, bgr: np.ndarray, margin: int = 0) -> tuple[Shrunk, dict[str, tuple[np.ndarray, int, int]]]:
+        """Like calling the masks, but each colour's mask is cut to the box around its pixels
+        (see ``clean_region``): (box, x0, y0) per colour, an empty box when absent."""
+        small = shrink(bgr, self.size, self.blur)
+        bits = self.classifier.bits(small.image)
+        one = len(self.names) == 1
+        return small, {name: clean_region(bits if one else self.classifier.mask(bits, name), self.open, self.close, margin)
+                       for name in self.names}

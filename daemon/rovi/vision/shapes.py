@@ -93,11 +93,13 @@ class ShapesDetector(Detector):
 
     def detect(self, frame: np.ndarray) -> list[ShapeDetection]:
         p = self.params
-        small, by_color = self.masks(as_bgr(frame))
+        small, boxes = self.masks.regions(as_bgr(frame))
         sx, sy = small.scale_x, small.scale_y
         found = []
-        for name, mask in by_color.items():
-            for c in cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]:
+        for name, (box, x0, y0) in boxes.items():
+            if box.size == 0:
+                continue
+            for c in cv2.findContours(box, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(x0, y0))[0]:
                 area = cv2.contourArea(c) * sx * sy
                 if area <= p.min_area:
                     continue

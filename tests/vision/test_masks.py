@@ -1,0 +1,65 @@
+"""Colour classification and mask cleaning give exactly what OpenCV's own steps give."""
+
+import cv2
+import numpy as np
+import pytest
+
+from rovi.errors import ConfigError
+from rovi.vision import masks, thresholds
+from rovi.vision.thresholds import ColorRange
+
+
+@pytest.fixture(scope="module")
+def noise():
+    return np.random.default_rng(7).integers(0, 256, (120, 160, 3), dtype=np.uint8)
+
+
+@pytest.mark.parametrize("name", ["lab.yaml", "robotway.yaml", "manchester.yaml"])
+def test_lookup_equals_cvtcolor_and_inrange(noise, name):
+    table = thresholds.load(name)
+    classifier = masks.ColorClassifier(tuple(table.colors.values()))
+    converted = cv2.cvtColor(noise, cv2.COLOR_BGR2LAB if table.space == "lab" else cv2.COLOR_BGR2HSV)
+    bits = classifier.bits(noise)
+    for rng in table.colors.values():
+        expected = cv2.inRange(converted, rng.lo, rng.hi) > 0
+        assert np.array_equal(classifier.mask(bits, rng.name) > 0, expected), rng.name
+        assert expected.any()
+
+
+def test_hue_wrap_covers_both_ends(noise):
+    red = ColorRange("red", "hsv", (170, 43, 46), (10, 255, 255))
+    classifier = masks.ColorClassifier((red,))
+    hsv = cv2.cvtColor(noise, cv2.COLOR_BGR2HSV)
+    expected = ((hsv[..., 0] >= 170) | (hsv[..., 0] <= 10)) & (hsv[..., 1] >= 43) & (hsv[..., 2] >= 46)
+    got = classifier.bits(noise) > 0
+    assert np.array_equal(got, expected)
+    assert (got & (hsv[..., 0] >= 170)).any() and (got & (hsv[..., 0] <= 10)).any()
+
+
+def test_clean_region_equals_cleaning_the_whole_mask():
+    rng = np.random.default_rng(3)
+    for trial in range(30):
+        mask = np.zeros((60, 80), np.uint8)
+        for _ in range(rng.integers(0, 4)):
+            cv2.circle(mask, (int(rng.integers(-5, 85)), int(rng.integers(-5, 65))), int(rng.integers(1, 15)), 255, -1)
+        mask[rng.random(mask.shape) < 0.02] = 255
+        for open_size, close_size in [(3, 0), (5, 3), (0, 5)]:
+            whole = masks.clean(mask, open_size, close_size)
+            box, x0, y0 = masks.clean_region(mask, open_size, close_size)
+            rebuilt = np.zeros_like(mask)
+            rebuilt[y0:y0 + box.shape[0], x0:x0 + box.shape[1]] = box
+            assert np.array_equal(rebuilt, whole), (trial, open_size, close_size)
+
+
+def test_processing_size_never_enlarges():
+    assert masks.processing_size((480, 640, 3), [320, 240]) == (320, 240)
+    assert masks.processing_size((240, 320, 3), [320, 240]) == (320, 240)
+    assert masks.processing_size((2, 3, 3), [320, 240]) == (3, 2)
+    assert masks.processing_size((720, 1280, 3), [320, 240]) == (320, 180)
+    assert masks.processing_size((480, 640, 3), None) == (640, 480)
+
+
+def test_too_many_colours_is_a_config_error():
+    ranges = tuple(ColorRange(f"c{i}", "lab", (0, 0, 0), (255, 255, 255)) for i in range(9))
+    with pytest.raises(ConfigError):
+        masks.ColorClassifier(ranges)
