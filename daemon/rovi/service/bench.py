@@ -96,7 +96,7 @@ def run(args) -> dict:
             sent = pipeline.actuator.last_sent_t
             if sent is not None and sent >= t:
                 total = (sent - t) * 1000
-                det = sum(pipeline.pool.last_detect_ms.values())
+                det = pipeline.pool.critical_ms(pipeline.pool.last)
                 totals.append(total)
                 detect.append(det)
                 overheads.append(total - det)

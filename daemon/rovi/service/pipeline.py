@@ -76,7 +76,7 @@ class Pipeline(threading.Thread):
             result = self.pool.run(frame.image)
             height, width = frame.image.shape[:2]
             self.latest = FrameResult(frame.seq, frame.t, (width, height), tuple(result.detections))
-            stages["detect"] = sum(result.detect_ms.values()) if self.pool.workers == 1 else (time.monotonic() - t0) * 1000
+            stages["detect"] = self.pool.critical_ms(result)  # the rest of the frame's time is daemon overhead
         t1 = time.monotonic()
         camera_ok = self.slot.camera_ok
         if camera_ok != self._camera_ok:

@@ -34,7 +34,16 @@ class DetectorPool:
         inline = len(self.detectors) <= 1 or self.workers == 1
         self._executor = None if inline else ThreadPoolExecutor(self.workers, thread_name_prefix="detector")
         self.failures: dict[str, int] = {}
-        self.last_detect_ms: dict[str, float] = {}
+        self.last: PoolResult = PoolResult([], {})
+
+    @property
+    def inline(self) -> bool:
+        return self._executor is None
+
+    def critical_ms(self, result: PoolResult) -> float:
+        """Detector time on the frame's critical path: the sum inline, the slowest one on threads."""
+        times = result.detect_ms.values()
+        return (sum(times) if self.inline else max(times, default=0.0))
 
     def _one(self, detector: Detector, image: np.ndarray) -> tuple[list[Detection], float, str | None]:
         start = time.perf_counter()
@@ -52,7 +61,7 @@ class DetectorPool:
             futures = [self._executor.submit(self._one, d, image) for d in self.detectors]
             outcomes = [f.result() for f in futures]
         result = PoolResult([], {})
-        self.last_detect_ms = result.detect_ms
+        self.last = result
         for detector, (found, ms, error) in zip(self.detectors, outcomes):
             result.detections.extend(found)
             result.detect_ms[detector.name] = ms
