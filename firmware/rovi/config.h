@@ -37,6 +37,9 @@
 #define SERVO_FRAME_US 20000
 // Interpolated moves recompute the pulse this often: once per servo frame is all a servo sees.
 #define SERVO_UPDATE_MS 10
+// Taken off every pulse: the compare ISR lowers the pin this much after the match (entry
+// latency and prologue; measured in simavr at 16 MHz).
+#define SERVO_TRIM_US 4
 
 // ---- Buzzer: tone() on Timer2 cannot go below this frequency.
 #define BUZZER_MIN_HZ 31

@@ -29,7 +29,7 @@ static uint32_t next_update_ms;
 
 static void set_pulse(uint8_t i, uint16_t us) {
   moves[i].now_us = us;
-  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { pulse_ticks[i] = us * TICKS_PER_US; }
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { pulse_ticks[i] = (us - SERVO_TRIM_US) * TICKS_PER_US; }
 }
 
 ISR(TIMER5_COMPA_vect) {
