@@ -28,6 +28,7 @@ class Actuator:
         self._steer_us: int | None = None
         self._last_proposal = None
         self._failing: str | None = None
+        self.closed = False  # after shutdown() nothing but STOP goes out, even from a late pipeline tick
 
     def wheel_counts(self, encoders) -> tuple[int, ...]:
         """Encoder counts in wheel order (the kinematics'), undoing the channel map and inversion."""
@@ -36,6 +37,8 @@ class Actuator:
                      for ch, inv in zip(self.cfg.motor_map, self.invert))
 
     def apply(self, decision: Decision) -> None:
+        if self.closed:
+            return
         try:
             seq = self.robot.set_motors(decision.motors, mode=self.mode)
             if seq is not None:
@@ -60,6 +63,11 @@ class Actuator:
             if self._failing != kind:
                 self._failing = kind
                 log.warning("cannot actuate: %s", exc, extra={"ROVI_EVENT": "actuate_failed"})
+
+    def shutdown(self, timeout: float = 0.2) -> bool:
+        """Refuse every later command, then STOP; True when acked."""
+        self.closed = True
+        return self.stop(timeout)
 
     def stop(self, timeout: float = 0.2) -> bool:
         """STOP and wait for its ack; True when acked."""

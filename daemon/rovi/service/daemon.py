@@ -217,11 +217,11 @@ class Daemon:
 
     def shutdown(self) -> None:
         self.notifier.notify(STOPPING=1, STATUS="stopping")
-        if self.pipeline is not None:
-            self.pipeline.stop()  # no motor command may follow the STOP
         acked = False
+        if self.pipeline is not None:
+            self.pipeline.stop()  # no motor command may follow the STOP...
         if self.robot is not None:
-            acked = self.actuator.stop(timeout=0.2)
+            acked = self.actuator.shutdown(timeout=0.2)  # ...not even from a pipeline stuck past the join
         if self.capture is not None:
             self.capture.stop()
         else:
