@@ -48,10 +48,11 @@ bool sonar_begin() {
   Wire.begin();
   Wire.setClock(SONAR_I2C_CLOCK_HZ);
   Wire.setWireTimeout(SONAR_I2C_TIMEOUT_US, true);
-  uint8_t s = status_of(select_register(REG_DISTANCE));
-  status = s == rovi::SonarStatus::OK ? rovi::SonarStatus::OK : s;
-  next_poll_ms = millis();
-  return s == rovi::SonarStatus::OK;
+  status = status_of(select_register(REG_DISTANCE));
+  // The first distance is read in the first loop iteration, so no reading of 0 goes out.
+  if (status == rovi::SonarStatus::OK) step = STEP_READ;
+  next_poll_ms = millis() + SONAR_POLL_MS;
+  return status == rovi::SonarStatus::OK;
 }
 
 void sonar_set_rgb(const uint8_t* regs) {
