@@ -16,11 +16,14 @@ Config (``detectors.circles``)::
       param2: 0.85             # alt: circle perfectness 0-1; gradient: accumulator votes
       max_circles: 8           # per colour
 
-The masks are smoothed before the transform so their staircase edges give clean gradients.
+The masks are smoothed before the transform so their staircase edges give clean gradients;
+each circle found is then refitted (least squares) to the mask's edge points near it, which
+removes the accumulator's quantisation.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -95,7 +98,10 @@ class CirclesDetector(Detector):
                                        minRadius=int(p.min_radius / scale), maxRadius=int(p.max_radius / scale))
             if circles is None:
                 continue
+            edge = np.concatenate([c.reshape(-1, 2) for c in
+                                   cv2.findContours(box, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)[0]]).astype(np.float64)
             for x, y, r in circles.reshape(-1, 3)[: p.max_circles]:
+                x, y, r = _refine(edge, float(x), float(y), float(r))
                 cx, cy, rr = (x + x0) * small.scale_x, (y + y0) * small.scale_y, r * scale
                 found.append(CircleDetection(self.name, name, (float(cx), float(cy)),
                                              (round(cx - rr), round(cy - rr), round(2 * rr), round(2 * rr)),
@@ -110,3 +116,17 @@ class CirclesDetector(Detector):
                 cv2.circle(out, (round(d.center[0]), round(d.center[1])), round(d.radius), color, 2)
                 cv2.circle(out, (round(d.center[0]), round(d.center[1])), 2, color, -1)
         return out
+
+
+def _refine(edge: np.ndarray, x: float, y: float, r: float, band: float = 2.5) -> tuple[float, float, float]:
+    """Least-squares circle through the edge points within ``band`` px of the Hough circle;
+    the Hough circle itself when too few points support it."""
+    near = edge[np.abs(np.hypot(edge[:, 0] - x, edge[:, 1] - y) - r) <= band]
+    if len(near) < 8:
+        return x, y, r
+    a = np.column_stack([2 * near, np.ones(len(near))])
+    (cx, cy, c), *_ = np.linalg.lstsq(a, (near ** 2).sum(axis=1), rcond=None)
+    radius = c + cx * cx + cy * cy
+    if radius <= 0 or math.hypot(cx - x, cy - y) > band + 2:
+        return x, y, r
+    return float(cx), float(cy), float(math.sqrt(radius))

@@ -16,7 +16,7 @@ Each corner is a detection labelled ``corner`` with its centre; ``rank`` 0 is th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -43,7 +43,7 @@ class CornersDetector(Detector):
         min_distance: float = 10.0
         block_size: int = 3
         k: float = 0.04
-        size: list[int] | None = None
+        size: list[int] | None = field(default_factory=list)
         subpixel: bool = True
 
         def __post_init__(self):

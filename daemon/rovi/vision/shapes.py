@@ -65,7 +65,7 @@ class ShapesDetector(Detector):
         thresholds: str = "lab.yaml"
         colors: list[str] = field(default_factory=lambda: ["red", "green", "blue", "yellow"])
         space: str | None = None
-        size: list[int] | None = None
+        size: list[int] | None = field(default_factory=list)
         blur: int = 3
         open: int = 3
         min_area: float = 400.0
