@@ -2,6 +2,9 @@
 // SERVO_FRAME_US frame (the scheme of the Arduino Servo library, which Debian's core lacks).
 // The ISR only raises and lowers pins; moves are interpolated in loop(). An ESC on a channel
 // is just a servo: arming is holding 1000 us, which the host asks for like any other pulse.
+// A channel sends no pulses until its first command, which goes straight to its target (the
+// position before it is unknown): after a reset an armed ESC sees its signal stop instead of
+// a made-up pulse.
 #include <Arduino.h>
 #include <util/atomic.h>
 #include "board.h"
@@ -13,6 +16,8 @@
 #define TICKS_PER_US 2
 
 static volatile uint16_t pulse_ticks[SERVO_COUNT];
+static volatile uint8_t active_mask;  // bit n: servo n has been commanded and pulses
+static_assert(SERVO_COUNT <= 8, "active_mask has a bit per servo");
 static volatile uint8_t* port_out[SERVO_COUNT];
 static uint8_t pin_mask[SERVO_COUNT];
 
@@ -41,7 +46,7 @@ ISR(TIMER5_COMPA_vect) {
   }
   channel++;
   if (channel < SERVO_COUNT) {
-    *port_out[channel] |= pin_mask[channel];
+    if (active_mask & (1 << channel)) *port_out[channel] |= pin_mask[channel];
     OCR5A = TCNT5 + pulse_ticks[channel];
     return;
   }
@@ -59,7 +64,7 @@ void servos_begin() {
     port_out[i] = portOutputRegister(digitalPinToPort(SERVO_PINS[i]));
     pin_mask[i] = digitalPinToBitMask(SERVO_PINS[i]);
     moves[i].moving = false;
-    set_pulse(i, rovi::SERVO_CENTER_US);
+    set_pulse(i, rovi::SERVO_CENTER_US);  // slot length only: the pin stays low until commanded
   }
   // The core's init() put Timer5 in 8-bit PWM mode; take it over in normal mode.
   TCCR5A = 0;
@@ -74,9 +79,10 @@ void servos_begin() {
 void servos_move(uint8_t id, uint16_t pulse_us, uint16_t duration_ms) {
   if (id >= SERVO_COUNT) return;
   Move& m = moves[id];
-  if (duration_ms == 0) {
+  if (duration_ms == 0 || !(active_mask & (1 << id))) {
     m.moving = false;
     set_pulse(id, pulse_us);
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { active_mask |= (uint8_t)(1 << id); }
     return;
   }
   m.from_us = m.now_us;
