@@ -91,8 +91,11 @@ def test_deadman_stops_motors_when_host_goes_silent(emulator, robot_on):
     robot = robot_on(emulator, link_timeout_ms=250)
     robot.set_motors([150, 150])
     assert wait_until(lambda: emulator.state()["motors"][:2] == [150, 150], 1)
-    time.sleep(0.4)  # keepalive holds the motors beyond the link timeout
+    for _ in range(4):  # an application renewing its setpoint slower than the keepalive rate
+        time.sleep(0.15)
+        robot.set_motors([150, 150])
     assert emulator.state()["motors"][:2] == [150, 150]
+    assert emulator.state()["deadman_trips"] == 0
     robot.session._running = False  # the host dies: no STOP, no more frames
     robot.session._thread.join(1)
     assert wait_until(lambda: emulator.state()["motors"][:2] == [0, 0], 1.5)
@@ -179,3 +182,13 @@ def test_silent_mcu_fails_the_link(emulator, robot_on):
     assert any(e == "link_down" and "retransmits" in d for e, d in events)
     emulator.command({"cmd": "silent", "on": False})
     assert wait_until(lambda: robot.state == "up", 5)
+
+
+def test_stalled_application_lets_the_deadman_stop_the_robot(emulator, robot_on):
+    """The session repeats only fresh setpoints: an app that stops renewing them stops the robot."""
+    robot = robot_on(emulator, link_timeout_ms=200)
+    robot.set_motors([90, 90])
+    assert wait_until(lambda: emulator.state()["motors"][:2] == [90, 90], 1)
+    assert wait_until(lambda: emulator.state()["motors"][:2] == [0, 0], 1.5)
+    assert robot.state == "up"  # the link itself stays up (idle pings)
+    assert emulator.state()["deadman_trips"] == 1

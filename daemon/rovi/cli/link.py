@@ -98,10 +98,18 @@ def _motors(robot, args, m) -> int:
     mode = m.MotorMode.TICKS if args.ticks else m.MotorMode.PWM
     seq = robot.set_motors(args.values, mode)
     status = _ack_result(robot, seq, m)
-    time.sleep(max(0.0, args.seconds))  # the session repeats the setpoint as keepalive meanwhile
+    _hold(robot, args.values, args.seconds, mode)
     if robot.encoders:
         _print(_msg(robot.encoders.msg))
     return status
+
+
+def _hold(robot, values, seconds: float, mode: int = 0) -> None:
+    """Renew a setpoint for a while: the session only repeats setpoints the caller keeps fresh."""
+    deadline = time.monotonic() + max(0.0, seconds)
+    while time.monotonic() < deadline:
+        robot.set_motors(values, mode)
+        time.sleep(min(0.1, max(0.0, deadline - time.monotonic())))
 
 
 def _stop(robot, args, m) -> int:
@@ -141,8 +149,7 @@ def _demo(robot, args, m) -> int:
     pattern = [("forward", [150] * n), ("spin left", [-120, 120] * (n // 2)), ("reverse", [-150] * n)]
     robot.beep(1900, 200)
     for name, values in pattern:
-        robot.set_motors(values)
-        time.sleep(0.6)
+        _hold(robot, values, 0.6)
         enc, sonar, status = robot.encoders, robot.sonar, robot.status
         _print({"step": name, "pwm": values,
                 "counts": [w.count for w in enc.msg.wheels] if enc else None,

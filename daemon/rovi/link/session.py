@@ -142,6 +142,7 @@ class Session:
         self._last_tx = 0.0
         self._last_rx = 0.0
         self._last_motors: m.SetMotors | None = None
+        self._motors_set_at = 0.0
         self._last_fast_retransmit = 0.0
         self._next_reopen = 0.0
         self._listeners: list[Callable[[str, str], None]] = []
@@ -206,8 +207,8 @@ class Session:
             wire = encode_frame(msg, seq)
             now = time.monotonic()
             self._pending.append(_Pending(seq, msg, wire, now, now))
-            if isinstance(msg, m.SetMotors):
-                self._last_motors = msg
+            if isinstance(msg, m.SetMotors) and block:
+                self._last_motors, self._motors_set_at = msg, now
             self._results.pop(seq, None)
             self._write(wire)
             return seq
@@ -331,7 +332,7 @@ class Session:
             self._handshake_done.set()
             if self.identify is None:
                 self._running = False
-        log.warning("link down: %s", reason)
+        log.debug("link down: %s", reason)  # listeners (the daemon) log state changes once
         if was_up or self.identify is not None:
             self._emit("link_down", reason)
 
@@ -416,7 +417,7 @@ class Session:
             else:
                 detail = ""
         if not answered:
-            log.warning("%s", detail)
+            log.debug("%s", detail)
             self._emit("mcu_reset", detail)
             return
         self._finish_handshake(frame, msg)
@@ -449,7 +450,7 @@ class Session:
             self._acked.notify_all()
         self._handshake_done.set()
         if not first:
-            log.info("link up again")
+            log.debug("link up again")
         self._emit("link_up", f"{msg.board} v{msg.fw_major}.{msg.fw_minor}.{msg.fw_patch}")
 
     def _on_cumulative_ack(self, expected: int, now: float) -> None:
@@ -521,7 +522,10 @@ class Session:
             else:
                 reason = ""
                 if now - self._last_tx > m.KEEPALIVE_MS / 1000 and self._last_motors is not None:
-                    if any(self._last_motors.values):
+                    # Refresh only a setpoint the application renewed within the link timeout:
+                    # a stalled application must let the firmware's deadman stop the robot.
+                    fresh = now - self._motors_set_at <= self.hello.link_timeout_ms / 1000
+                    if fresh and any(self._last_motors.values):
                         self.send(self._last_motors, block=False)
                     else:
                         self._last_motors = None
