@@ -19,13 +19,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import cv2
 import numpy as np
 
-from rovi.vision import thresholds
-from rovi.vision.base import Detection, Detector, as_bgr, params_from_dict, register
+from rovi.vision import masks
+from rovi.vision.base import Detection, as_bgr, register
 from rovi.vision.color import ColorBlob, ColorDetector
 
 
@@ -43,7 +42,7 @@ def blob_detector(ranges, size, blur: int, open_size: int, min_area: float) -> C
 
 
 @register
-class AngleDetector(Detector):
+class AngleDetector(masks.ColorBased):
     name = "angle"
 
     @dataclass
@@ -60,17 +59,9 @@ class AngleDetector(Detector):
             if len(self.colors) != 2 or self.colors[0] == self.colors[1]:
                 raise ValueError(f"colors: expected two different colours [from, to], got {self.colors!r}")
 
-    def __init__(self, params: "AngleDetector.Params | None" = None, ranges=None):
-        super().__init__(params)
+    def setup(self, ranges) -> None:
         p = self.params
-        if ranges is None:
-            ranges = thresholds.for_detector(p.thresholds, p.colors, p.space, None, ("detectors", self.name))
         self.blobs = blob_detector(ranges, p.size, p.blur, p.open, p.min_area)
-
-    @classmethod
-    def from_config(cls, values: dict[str, Any], locate=None, path: tuple[str, ...] = ()) -> "AngleDetector":
-        params = params_from_dict(cls.Params, values, locate=locate, path=path)
-        return cls(params, thresholds.for_detector(params.thresholds, params.colors, params.space, locate, path))
 
     def detect(self, frame: np.ndarray) -> list[AngleDetection]:
         first, second = self.params.colors

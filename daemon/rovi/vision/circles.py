@@ -25,13 +25,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import cv2
 import numpy as np
 
-from rovi.vision import masks, thresholds
-from rovi.vision.base import Detection, Detector, as_bgr, params_from_dict, register
+from rovi.vision import masks
+from rovi.vision.base import Detection, as_bgr, register
 from rovi.vision.color import DRAW_BGR
 
 METHODS = {"alt": cv2.HOUGH_GRADIENT_ALT, "gradient": cv2.HOUGH_GRADIENT}
@@ -44,7 +43,7 @@ class CircleDetection(Detection):
 
 
 @register
-class CirclesDetector(Detector):
+class CirclesDetector(masks.ColorBased):
     name = "circles"
 
     @dataclass
@@ -72,17 +71,9 @@ class CirclesDetector(Detector):
             if self.min_dist <= 0:
                 raise ValueError("min_dist: must be positive")
 
-    def __init__(self, params: "CirclesDetector.Params | None" = None, ranges=None):
-        super().__init__(params)
+    def setup(self, ranges) -> None:
         p = self.params
-        if ranges is None:
-            ranges = thresholds.for_detector(p.thresholds, p.colors, p.space, None, ("detectors", self.name))
         self.masks = masks.ColorMasks(ranges, masks.check_size(p.size, ""), p.blur, p.open)
-
-    @classmethod
-    def from_config(cls, values: dict[str, Any], locate=None, path: tuple[str, ...] = ()) -> "CirclesDetector":
-        params = params_from_dict(cls.Params, values, locate=locate, path=path)
-        return cls(params, thresholds.for_detector(params.thresholds, params.colors, params.space, locate, path))
 
     def detect(self, frame: np.ndarray) -> list[CircleDetection]:
         p = self.params

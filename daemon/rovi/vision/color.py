@@ -29,13 +29,12 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any
 
 import cv2
 import numpy as np
 
 from rovi.vision import masks, thresholds
-from rovi.vision.base import Detection, Detector, as_bgr, params_from_dict, register
+from rovi.vision.base import Detection, as_bgr, register
 from rovi.vision.tracking import Tracker, id_source
 
 DRAW_BGR = {"red": (0, 0, 255), "green": (0, 200, 0), "blue": (255, 0, 0), "yellow": (0, 220, 255),
@@ -64,7 +63,7 @@ class ColorVote(Detection):
 
 
 @register
-class ColorDetector(Detector):
+class ColorDetector(masks.ColorBased):
     name = "color"
 
     @dataclass
@@ -93,22 +92,13 @@ class ColorDetector(Detector):
             if self.min_area < 0 or self.track_gate <= 0:
                 raise ValueError("min_area: must not be negative" if self.min_area < 0 else "track_gate: must be positive")
 
-    def __init__(self, params: "ColorDetector.Params | None" = None,
-                 ranges: tuple[thresholds.ColorRange, ...] | None = None):
-        super().__init__(params)
+    def setup(self, ranges: tuple[thresholds.ColorRange, ...]) -> None:
         p = self.params
-        if ranges is None:
-            ranges = thresholds.for_detector(p.thresholds, p.colors, p.space, None, ("detectors", self.name))
         self.classifier = masks.ColorClassifier(ranges)
         self.size = masks.check_size(p.size, "")
         self.trackers = {name: Tracker(p.track_gate, p.track_forget) for name in self.classifier.names}
         self._ids = id_source()
         self.window: deque[str] = deque(maxlen=max(1, p.vote_frames))
-
-    @classmethod
-    def from_config(cls, values: dict[str, Any], locate=None, path: tuple[str, ...] = ()) -> "ColorDetector":
-        params = params_from_dict(cls.Params, values, locate=locate, path=path)
-        return cls(params, thresholds.for_detector(params.thresholds, params.colors, params.space, locate, path))
 
     def detect(self, frame: np.ndarray) -> list[Detection]:
         p = self.params

@@ -28,14 +28,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import cv2
 import numpy as np
 
 from rovi.errors import VisionError
 from rovi.vision import masks, thresholds
-from rovi.vision.base import Detection, Detector, as_bgr, params_from_dict, register
+from rovi.vision.base import Detection, as_bgr, register
 
 SEED_STRIPS = [[0.90, 0.92, 0.7], [0.78, 0.80, 0.2], [0.66, 0.68, 0.1]]
 
@@ -49,8 +48,9 @@ class LineDetection(Detection):
 
 
 @register
-class LineDetector(Detector):
+class LineDetector(masks.ColorBased):
     name = "line"
+    colors_key = "color"
 
     @dataclass
     class Params:
@@ -77,20 +77,12 @@ class LineDetector(Detector):
             if self.blur and (self.blur < 0 or self.blur % 2 == 0):
                 raise ValueError(f"blur: must be 0 or an odd kernel size, not {self.blur}")
 
-    def __init__(self, params: "LineDetector.Params | None" = None, line_range: thresholds.ColorRange | None = None):
-        super().__init__(params)
-        p = self.params
-        self.classifier: masks.ColorClassifier | None = None
-        if line_range is None and p.pick is None:
-            line_range = thresholds.for_detector(p.thresholds, [p.color], None, None, ("detectors", self.name), "color")[0]
-        if line_range is not None:
-            self.classifier = masks.ColorClassifier((line_range,))
-
     @classmethod
-    def from_config(cls, values: dict[str, Any], locate=None, path: tuple[str, ...] = ()) -> "LineDetector":
-        params = params_from_dict(cls.Params, values, locate=locate, path=path)
-        return cls(params, None if params.pick is not None else
-                   thresholds.for_detector(params.thresholds, [params.color], None, locate, path, "color")[0])
+    def select(cls, params, locate, path):
+        return None if params.pick is not None else super().select(params, locate, path)
+
+    def setup(self, ranges) -> None:
+        self.classifier: masks.ColorClassifier | None = masks.ColorClassifier(ranges) if ranges else None
 
     def pick_color(self, frame: np.ndarray, x: float, y: float) -> thresholds.ColorRange:
         """Follow the colour at pixel (x, y) of ``frame`` from now on; returns the new range."""

@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import ClassVar
 
 import cv2
 import numpy as np
 
 from rovi.errors import ConfigError
+from rovi.vision import thresholds
+from rovi.vision.base import Detector, params_from_dict
 from rovi.vision.thresholds import MAX_COLORS, ColorRange
 
 _CONVERSION = {"lab": cv2.COLOR_BGR2LAB, "hsv": cv2.COLOR_BGR2HSV}
@@ -176,3 +179,34 @@ class ColorMasks:
         one = len(self.names) == 1
         return small, {name: clean_region(bits if one else self.classifier.mask(bits, name), self.open, self.close, margin)
                        for name in self.names}
+
+
+class ColorBased(Detector):
+    """A detector whose colours come from a thresholds file: ``thresholds``, ``colors`` (or
+    ``color`` when ``colors_key`` says so) and an optional ``space`` parameter.
+
+    The ranges are resolved once, in ``from_config`` with config locations for its errors,
+    and handed to ``setup``.
+    """
+
+    colors_key: ClassVar[str] = "colors"
+
+    def __init__(self, params=None, ranges: tuple[ColorRange, ...] | None = None):
+        super().__init__(params)
+        if ranges is None:
+            ranges = self.select(self.params, None, ("detectors", self.name))
+        self.setup(ranges)
+
+    @classmethod
+    def select(cls, params, locate, path: tuple[str, ...]) -> tuple[ColorRange, ...] | None:
+        names = list(params.colors) if cls.colors_key == "colors" else [params.color]
+        return thresholds.for_detector(params.thresholds, names, getattr(params, "space", None), locate, path,
+                                       cls.colors_key)
+
+    @classmethod
+    def from_config(cls, values, locate=None, path: tuple[str, ...] = ()):
+        params = params_from_dict(cls.Params, values, locate=locate, path=path)
+        return cls(params, cls.select(params, locate, path))
+
+    def setup(self, ranges: tuple[ColorRange, ...] | None) -> None:
+        raise NotImplementedError

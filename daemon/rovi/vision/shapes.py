@@ -23,13 +23,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import cv2
 import numpy as np
 
-from rovi.vision import masks, thresholds
-from rovi.vision.base import Detection, Detector, as_bgr, params_from_dict, register
+from rovi.vision import masks
+from rovi.vision.base import Detection, as_bgr, register
 from rovi.vision.color import DRAW_BGR
 
 NAMES = {3: "triangle", 4: "quadrilateral", 5: "pentagon", 6: "hexagon"}
@@ -57,7 +56,7 @@ def classify(contour: np.ndarray, epsilon: float, circle_fill: float) -> tuple[s
 
 
 @register
-class ShapesDetector(Detector):
+class ShapesDetector(masks.ColorBased):
     name = "shapes"
 
     @dataclass
@@ -79,17 +78,9 @@ class ShapesDetector(Detector):
             if not 0 < self.circle_fill <= 1:
                 raise ValueError("circle_fill: must be in (0, 1]")
 
-    def __init__(self, params: "ShapesDetector.Params | None" = None, ranges=None):
-        super().__init__(params)
+    def setup(self, ranges) -> None:
         p = self.params
-        if ranges is None:
-            ranges = thresholds.for_detector(p.thresholds, p.colors, p.space, None, ("detectors", self.name))
         self.masks = masks.ColorMasks(ranges, masks.check_size(p.size, ""), p.blur, p.open)
-
-    @classmethod
-    def from_config(cls, values: dict[str, Any], locate=None, path: tuple[str, ...] = ()) -> "ShapesDetector":
-        params = params_from_dict(cls.Params, values, locate=locate, path=path)
-        return cls(params, thresholds.for_detector(params.thresholds, params.colors, params.space, locate, path))
 
     def detect(self, frame: np.ndarray) -> list[ShapeDetection]:
         p = self.params

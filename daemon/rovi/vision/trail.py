@@ -23,14 +23,14 @@ import math
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Callable
 
 import cv2
 import numpy as np
 
-from rovi.vision import thresholds
+from rovi.vision import masks
 from rovi.vision.angle import blob_detector
-from rovi.vision.base import Detection, Detector, as_bgr, params_from_dict, register
+from rovi.vision.base import Detection, as_bgr, register
 from rovi.vision.color import DRAW_BGR, ColorBlob
 
 
@@ -42,8 +42,9 @@ class TrailDetection(Detection):
 
 
 @register
-class TrailDetector(Detector):
+class TrailDetector(masks.ColorBased):
     name = "trail"
+    colors_key = "color"
 
     @dataclass
     class Params:
@@ -65,18 +66,13 @@ class TrailDetector(Detector):
 
     def __init__(self, params: "TrailDetector.Params | None" = None, ranges=None,
                  clock: Callable[[], float] = time.monotonic):
-        super().__init__(params)
-        p = self.params
-        if ranges is None:
-            ranges = thresholds.for_detector(p.thresholds, [p.color], p.space, None, ("detectors", self.name), "color")
-        self.blobs = blob_detector(ranges, p.size, p.blur, p.open, p.min_area)
         self.clock = clock
-        self.history: deque[tuple[float, float, float]] = deque(maxlen=p.max_points)
+        super().__init__(params, ranges)
 
-    @classmethod
-    def from_config(cls, values: dict[str, Any], locate=None, path: tuple[str, ...] = ()) -> "TrailDetector":
-        params = params_from_dict(cls.Params, values, locate=locate, path=path)
-        return cls(params, thresholds.for_detector(params.thresholds, [params.color], params.space, locate, path, "color"))
+    def setup(self, ranges) -> None:
+        p = self.params
+        self.blobs = blob_detector(ranges, p.size, p.blur, p.open, p.min_area)
+        self.history: deque[tuple[float, float, float]] = deque(maxlen=p.max_points)
 
     def detect(self, frame: np.ndarray) -> list[TrailDetection]:
         now = self.clock()

@@ -22,13 +22,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import cv2
 import numpy as np
 
-from rovi.vision import masks, thresholds
-from rovi.vision.base import Detection, Detector, as_bgr, params_from_dict, register
+from rovi.vision import masks
+from rovi.vision.base import Detection, as_bgr, register
 from rovi.vision.color import DRAW_BGR
 
 
@@ -40,8 +39,9 @@ class WatershedDetection(Detection):
 
 
 @register
-class WatershedDetector(Detector):
+class WatershedDetector(masks.ColorBased):
     name = "watershed"
+    colors_key = "color"
 
     @dataclass
     class Params:
@@ -60,17 +60,9 @@ class WatershedDetector(Detector):
             if not self.min_distance > 0:
                 raise ValueError("min_distance: must be positive")
 
-    def __init__(self, params: "WatershedDetector.Params | None" = None, ranges=None):
-        super().__init__(params)
+    def setup(self, ranges) -> None:
         p = self.params
-        if ranges is None:
-            ranges = thresholds.for_detector(p.thresholds, [p.color], p.space, None, ("detectors", self.name), "color")
         self.masks = masks.ColorMasks(ranges, masks.check_size(p.size, ""), p.blur, p.open)
-
-    @classmethod
-    def from_config(cls, values: dict[str, Any], locate=None, path: tuple[str, ...] = ()) -> "WatershedDetector":
-        params = params_from_dict(cls.Params, values, locate=locate, path=path)
-        return cls(params, thresholds.for_detector(params.thresholds, [params.color], params.space, locate, path, "color"))
 
     def detect(self, frame: np.ndarray) -> list[WatershedDetection]:
         p = self.params
