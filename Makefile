@@ -9,7 +9,7 @@ deps:
 	./tools/install-deps.sh
 
 demo: deps
-	$(ROVI) link --port emulator demo
+	$(ROVI) run --demo
 
 generate: deps
 	$(VENV)/bin/python protocol/generate.py
