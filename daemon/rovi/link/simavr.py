@@ -1,0 +1,120 @@
+"""The real firmware in simavr: find, build and start the harness (``firmware/sim/rovi-sim``).
+
+The harness and the firmware ELF are built from the source tree (they are not package data):
+``make -C firmware elf`` and ``make -C firmware/sim``, run only when an output is missing
+(``rebuild=True`` asks make every time; make itself skips what is up to date).
+The tree is found from ``ROVI_SOURCE`` or, for a checkout, relative to this file.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from rovi.errors import LinkError
+
+# Debian packages the harness needs (DESIGN.md, toolchain facts).
+HEADERS = (Path("/usr/include/simavr/sim_avr.h"), Path("/usr/include/simavr/parts/uart_pty.h"))
+TOOLS = ("avr-gcc", "make", "cc")
+
+
+class SimUnavailable(LinkError):
+    """The simavr backend cannot be built or run on this machine (missing tools or sources)."""
+
+
+@dataclass(frozen=True)
+class SimPaths:
+    source: Path  # the repository checkout
+    elf: Path  # firmware/build/rovi.elf unless --elf says otherwise
+    harness: Path  # firmware/sim/rovi-sim
+
+    @property
+    def firmware_dir(self) -> Path:
+        return self.source / "firmware"
+
+    @property
+    def sim_dir(self) -> Path:
+        return self.source / "firmware" / "sim"
+
+
+def find_source() -> Path:
+    candidates = []
+    if os.environ.get("ROVI_SOURCE"):
+        candidates.append(Path(os.environ["ROVI_SOURCE"]))
+    candidates.append(Path(__file__).resolve().parents[3])
+    candidates.append(Path.cwd())
+    for root in candidates:
+        if (root / "firmware" / "sim" / "Makefile").is_file() and (root / "firmware" / "Makefile").is_file():
+            return root
+    raise SimUnavailable("rovi sim needs the rovi source tree (firmware/ and firmware/sim/); "
+                         "run it from a checkout or set ROVI_SOURCE")
+
+
+def paths(elf: str | os.PathLike | None = None) -> SimPaths:
+    source = find_source()
+    return SimPaths(source=source,
+                    elf=Path(elf).resolve() if elf else source / "firmware" / "build" / "rovi.elf",
+                    harness=source / "firmware" / "sim" / "rovi-sim")
+
+
+def missing_tools() -> list[str]:
+    missing = [tool for tool in TOOLS if shutil.which(tool) is None]
+    missing += [str(h) for h in HEADERS if not h.is_file()]
+    return missing
+
+
+def unavailable_reason() -> str | None:
+    """Why the simavr backend cannot run here, or None if it can (used to skip tests)."""
+    try:
+        p = paths()
+    except SimUnavailable as exc:
+        return str(exc)
+    if p.elf.is_file() and p.harness.is_file() and os.access(p.harness, os.X_OK):
+        return None
+    missing = missing_tools()
+    if missing:
+        return "simavr backend not buildable, missing: " + ", ".join(missing)
+    return None
+
+
+def _make(directory: Path, *targets: str) -> None:
+    proc = subprocess.run(["make", "-C", str(directory), *targets], stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True)
+    if proc.returncode != 0:
+        sys.stderr.write(proc.stdout)
+        raise SimUnavailable(f"make -C {directory} {' '.join(targets)} failed (exit {proc.returncode})")
+
+
+def ensure_built(elf: str | os.PathLike | None = None, rebuild: bool = False) -> SimPaths:
+    """Build the ELF (unless one is given) and the harness if missing; returns their paths."""
+    p = paths(elf)
+    if elf is None and (rebuild or not p.elf.is_file()):
+        _make(p.firmware_dir, "elf")
+    if rebuild or not p.harness.is_file():
+        _make(p.sim_dir)
+    if not p.elf.is_file():
+        raise SimUnavailable(f"firmware ELF not found: {p.elf}")
+    return p
+
+
+def harness_argv(p: SimPaths, baud: int | None = None, json_line: bool = True, link: str | None = None,
+                 no_sonar: bool = False, quantum_us: int | None = None, no_pace: bool = False) -> list[str]:
+    argv = [str(p.harness)]
+    if baud:
+        argv += ["--baud", str(int(baud))]
+    if quantum_us:
+        argv += ["--quantum-us", str(int(quantum_us))]
+    if no_pace:
+        argv.append("--no-pace")
+    if link:
+        argv += ["--link", link]
+    if no_sonar:
+        argv.append("--no-sonar")
+    if not json_line:
+        argv.append("--plain")
+    argv.append(str(p.elf))
+    return argv

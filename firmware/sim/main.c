@@ -1,0 +1,460 @@
+// rovi-sim: the real rovi firmware ELF on a simulated ATmega2560 at 16 MHz, with UART0
+// on a pty and the robot simulated around it (see README.md).
+//
+// stdout carries the control protocol only (JSON lines, same as `rovi emulate --json`):
+// first line {"pty", "pid", "backend", "baud"}, then one reply per stdin command line.
+// simavr's own chatter is sent to stderr.
+#define _GNU_SOURCE
+#include <errno.h>
+#include <fcntl.h>
+#include <getopt.h>
+#include <poll.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "avr_extint.h"
+#include "link.h"
+#include "robot.h"
+#include "sim_elf.h"
+#include "sonar.h"
+
+// The watchdog and external resets are seen through the core's reset hook.
+static struct {
+    avr_t *avr;
+    link_t link;
+    robot_t robot;
+    sonar_t sonar;
+    void (*core_reset)(avr_t *avr);
+    bool booted;             // hook armed after the initial power-on reset
+    bool reset_seen;         // a reset happened inside avr_run; tidy up after it
+    uint32_t resets;
+    bool hang_armed;
+    uint32_t hang_pc;
+    uint8_t hang_saved[2];
+    FILE *out;               // the control channel (original stdout)
+    bool stdin_open, stdin_is_pipe;
+    char line[4096];
+    size_t line_len;
+    uint64_t quantum;        // cycles between services (pacing and I/O)
+    bool pace;
+    struct timespec wall0;
+    uint64_t cycle0;
+    int64_t forgiven_ns;     // lag we gave up catching up on
+    double lag_max_ms;
+} g;
+
+static volatile sig_atomic_t stop_requested;
+
+static void on_signal(int sig) {
+    (void)sig;
+    stop_requested = 1;
+}
+
+static void quiet_logger(avr_t *avr, const int level, const char *fmt, va_list ap) {
+    (void)avr;
+    if (level <= LOG_WARNING)
+        vfprintf(stderr, fmt, ap);
+}
+
+// Every WDR instruction is an avr_ioctl() that walks the I/O module list until one
+// answers; the firmware resets the watchdog once per loop, and with the watchdog near
+// the end of the list that walk was half of all simulation time. Answer it first.
+static void watchdog_first(avr_t *avr) {
+    avr_io_t **link = &avr->io_port;
+    while (*link && strcmp((*link)->kind, "watchdog"))
+        link = &(*link)->next;
+    if (!*link || link == &avr->io_port)
+        return;
+    avr_io_t *wd = *link;
+    *link = wd->next;
+    wd->next = avr->io_port;
+    avr->io_port = wd;
+}
+
+static void unpatch_hang(void) {
+    if (!g.hang_armed)
+        return;
+    g.avr->flash[g.hang_pc] = g.hang_saved[0];
+    g.avr->flash[g.hang_pc + 1] = g.hang_saved[1];
+    g.hang_armed = false;
+}
+
+static void reset_hook(avr_t *avr) {
+    if (g.core_reset)
+        g.core_reset(avr);
+    if (!g.booted)
+        return;
+    g.resets++;
+    g.reset_seen = true;
+    // A reset reloads nothing from flash on real hardware either, but our injected hang
+    // is not part of the firmware: take it out so the board comes back up.
+    unpatch_hang();
+}
+
+// ---- control protocol: one flat JSON object per line ----
+
+static const char *json_value(const char *s, const char *key) {
+    char pat[64];
+    snprintf(pat, sizeof pat, "\"%s\"", key);
+    const char *p = strstr(s, pat);
+    if (!p)
+        return NULL;
+    p += strlen(pat);
+    while (*p == ' ' || *p == '\t')
+        p++;
+    if (*p != ':')
+        return NULL;
+    p++;
+    while (*p == ' ' || *p == '\t')
+        p++;
+    return p;
+}
+
+static bool json_int(const char *s, const char *key, long *out) {
+    const char *v = json_value(s, key);
+    if (!v)
+        return false;
+    char *end;
+    double d = strtod(v, &end);
+    if (end == v)
+        return false;
+    *out = (long)d;
+    return true;
+}
+
+static bool json_bool(const char *s, const char *key, bool *out) {
+    const char *v = json_value(s, key);
+    if (!v)
+        return false;
+    if (!strncmp(v, "true", 4))
+        *out = true;
+    else if (!strncmp(v, "false", 5))
+        *out = false;
+    else
+        return false;
+    return true;
+}
+
+static bool json_str(const char *s, const char *key, char *out, size_t n) {
+    const char *v = json_value(s, key);
+    if (!v || *v != '"')
+        return false;
+    v++;
+    size_t i = 0;
+    while (*v && *v != '"' && i + 1 < n)
+        out[i++] = *v++;
+    out[i] = 0;
+    return *v == '"';
+}
+
+static void reply_error(const char *fmt, const char *arg) {
+    char msg[256];
+    snprintf(msg, sizeof msg, fmt, arg);
+    fprintf(g.out, "{\"ok\": false, \"error\": \"%s\"}\n", msg);
+}
+
+static void reply_state(void) {
+    static jbuf_t b;
+    b.len = 0;
+    jb_printf(&b, "{\"ok\": true, \"t_ms\": %.3f, \"cycle\": %llu, ", cycles_ms(g.avr->cycle),
+              (unsigned long long)g.avr->cycle);
+    robot_state_json(&g.robot, &b);
+    jb_printf(&b, ", ");
+    sonar_state_json(&g.sonar, &b);
+    jb_printf(&b, ", \"resets\": %u, \"hang\": %s, \"lag_max_ms\": %.3f, ", g.resets, g.hang_armed ? "true" : "false",
+              g.lag_max_ms);
+    link_state_json(&g.link, &b);
+    jb_printf(&b, "}\n");
+    fputs(b.data, g.out);
+}
+
+static void external_reset(void) {
+    avr_reset(g.avr);
+    // What the RESET pin does to MCUSR (avr_reset clears the I/O space).
+    avr_regbit_set(g.avr, g.avr->reset_flags.extrf);
+}
+
+static void handle_command(const char *line) {
+    char cmd[32];
+    if (!json_str(line, "cmd", cmd, sizeof cmd)) {
+        reply_error("no \\\"cmd\\\" in %s", "request");
+        return;
+    }
+    if (!strcmp(cmd, "state")) {
+        reply_state();
+    } else if (!strcmp(cmd, "sonar")) {
+        long mm;
+        bool flag;
+        if (json_int(line, "mm", &mm)) {
+            if (mm < 0 || mm > 65535) {
+                reply_error("sonar mm out of range%s", "");
+                return;
+            }
+            g.sonar.mm = (uint16_t)mm;
+        }
+        if (json_bool(line, "present", &flag))
+            g.sonar.present = flag;
+        if (json_bool(line, "stuck", &flag))
+            g.sonar.stuck = flag;
+        fprintf(g.out, "{\"ok\": true, \"sonar_mm\": %u, \"sonar_present\": %s, \"sonar_stuck\": %s}\n", g.sonar.mm,
+                g.sonar.present ? "true" : "false", g.sonar.stuck ? "true" : "false");
+    } else if (!strcmp(cmd, "perturb")) {
+        long wheel, ticks;
+        if (!json_int(line, "wheel", &wheel) || !json_int(line, "ticks", &ticks)) {
+            reply_error("perturb needs wheel and ticks%s", "");
+            return;
+        }
+        if (wheel < 0 || wheel >= ENCODER_COUNT || wheel >= MOTOR_COUNT) {
+            reply_error("no such wheel%s", "");
+            return;
+        }
+        robot_perturb(&g.robot, (int)wheel, (int)ticks);
+        fprintf(g.out, "{\"ok\": true}\n");
+    } else if (!strcmp(cmd, "hang")) {
+        if (!g.hang_armed) {
+            // rjmp .-2 at the current instruction: the loop (or the ISR) spins forever and
+            // only the hardware watchdog can get the board out of it.
+            g.hang_pc = g.avr->pc;
+            g.hang_saved[0] = g.avr->flash[g.hang_pc];
+            g.hang_saved[1] = g.avr->flash[g.hang_pc + 1];
+            g.avr->flash[g.hang_pc] = 0xFF;
+            g.avr->flash[g.hang_pc + 1] = 0xCF;
+            g.hang_armed = true;
+        }
+        fprintf(g.out, "{\"ok\": true, \"pc\": %u, \"t_ms\": %.3f}\n", g.hang_pc, cycles_ms(g.avr->cycle));
+    } else if (!strcmp(cmd, "reset")) {
+        external_reset();
+        fprintf(g.out, "{\"ok\": true, \"t_ms\": %.3f}\n", cycles_ms(g.avr->cycle));
+    } else if (!strcmp(cmd, "silent")) {
+        bool on = true;
+        json_bool(line, "on", &on);
+        g.link.silent = on;
+        fprintf(g.out, "{\"ok\": true, \"silent\": %s}\n", on ? "true" : "false");
+    } else if (!strcmp(cmd, "quit")) {
+        fprintf(g.out, "{\"ok\": true}\n");
+        stop_requested = 1;
+    } else {
+        reply_error("unknown cmd '%s'", cmd);
+    }
+    fflush(g.out);
+}
+
+static void read_commands(void) {
+    if (!g.stdin_open)
+        return;
+    for (;;) {
+        char buf[1024];
+        ssize_t n = read(STDIN_FILENO, buf, sizeof buf);
+        if (n == 0) {
+            g.stdin_open = false;
+            // A pipe closing means our parent went away: do not outlive it.
+            if (g.stdin_is_pipe)
+                stop_requested = 1;
+            return;
+        }
+        if (n < 0)
+            return;
+        for (ssize_t i = 0; i < n; i++) {
+            if (buf[i] == '\n') {
+                g.line[g.line_len] = 0;
+                if (g.line_len)
+                    handle_command(g.line);
+                g.line_len = 0;
+            } else if (g.line_len + 1 < sizeof g.line) {
+                g.line[g.line_len++] = buf[i];
+            }
+        }
+    }
+}
+
+// ---- pacing: simulated time follows the wall clock ----
+
+static int64_t wall_ns(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (int64_t)(t.tv_sec - g.wall0.tv_sec) * 1000000000 + (t.tv_nsec - g.wall0.tv_nsec);
+}
+
+// Wait until the wall clock catches up with simulated time, handling host input and
+// commands as they arrive so a reply never waits for the next quantum.
+static void pace(void) {
+    int64_t sim_ns = (int64_t)((g.avr->cycle - g.cycle0) * (1000000000.0 / SIM_FREQ)) + g.forgiven_ns;
+    for (;;) {
+        int64_t ahead = sim_ns - wall_ns();
+        if (!g.pace || ahead <= 0) {
+            // Far behind (slow or busy host): do not sprint to catch up, or the firmware
+            // sees a burst of time the host never had.
+            if (g.pace && -ahead > 50000000) {
+                g.lag_max_ms = -ahead / 1e6 > g.lag_max_ms ? -ahead / 1e6 : g.lag_max_ms;
+                g.forgiven_ns += -ahead - 50000000;
+            }
+            return;
+        }
+        struct pollfd fds[2] = {{.fd = g.link.master, .events = POLLIN}, {.fd = STDIN_FILENO, .events = POLLIN}};
+        struct timespec ts = {.tv_sec = ahead / 1000000000, .tv_nsec = ahead % 1000000000};
+        int n = ppoll(fds, g.stdin_open ? 2 : 1, &ts, NULL);
+        if (stop_requested)
+            return;
+        if (n > 0) {
+            if (fds[0].revents & POLLIN)
+                link_service(&g.link);
+            if (g.stdin_open && (fds[1].revents & (POLLIN | POLLHUP)))
+                read_commands();
+            if (fds[1].revents & POLLHUP && !(fds[1].revents & POLLIN))
+                g.stdin_open = false;
+        }
+    }
+}
+
+static void service(void) {
+    if (g.reset_seen) {
+        g.reset_seen = false;
+        g.link.rx_timer = false;  // avr_reset() dropped every cycle timer
+        g.link.xoff = false;
+        robot_after_reset(&g.robot);
+    }
+    robot_step(&g.robot, g.quantum);
+    link_service(&g.link);
+    read_commands();
+    pace();
+}
+
+static void usage(const char *argv0) {
+    fprintf(stderr,
+            "usage: %s [--baud N] [--quantum-us N] [--no-pace] [--sonar-mm N] [--no-sonar] [--link PATH] [--plain]\n"
+            "       FIRMWARE.elf\n"
+            "  --baud N       throttle UART bytes to N baud (10 bits a byte) for wire-true timing\n"
+            "  --quantum-us N pacing and I/O period in simulated microseconds (default 250)\n"
+            "  --no-pace      run as fast as possible instead of at wall-clock speed\n"
+            "  --link PATH    also make PATH a symlink to the pty\n"
+            "  --plain        first line is the pty path instead of the JSON object\n",
+            argv0);
+}
+
+int main(int argc, char **argv) {
+    static const struct option opts[] = {
+        {"baud", required_argument, NULL, 'b'},     {"quantum-us", required_argument, NULL, 'q'},
+        {"no-pace", no_argument, NULL, 'n'},        {"sonar-mm", required_argument, NULL, 'm'},
+        {"no-sonar", no_argument, NULL, 's'},       {"help", no_argument, NULL, 'h'},
+        {"link", required_argument, NULL, 'l'},     {"plain", no_argument, NULL, 'p'},
+        {NULL, 0, NULL, 0},
+    };
+    long baud = 0, quantum_us = 250, sonar_mm = 1000;
+    bool pace_on = true, sonar_present = true, plain = false;
+    const char *link_path = NULL;
+    int c;
+    while ((c = getopt_long(argc, argv, "h", opts, NULL)) != -1) {
+        switch (c) {
+        case 'b': baud = strtol(optarg, NULL, 10); break;
+        case 'q': quantum_us = strtol(optarg, NULL, 10); break;
+        case 'n': pace_on = false; break;
+        case 'm': sonar_mm = strtol(optarg, NULL, 10); break;
+        case 's': sonar_present = false; break;
+        case 'l': link_path = optarg; break;
+        case 'p': plain = true; break;
+        default: usage(argv[0]); return c == 'h' ? 0 : 2;
+        }
+    }
+    if (optind != argc - 1 || baud < 0 || baud > 4000000 || quantum_us < 10 || quantum_us > 100000) {
+        usage(argv[0]);
+        return 2;
+    }
+    const char *elf_path = argv[optind];
+
+    // Keep the real stdout for the control channel; anything simavr prints goes to stderr.
+    int out_fd = dup(STDOUT_FILENO);
+    dup2(STDERR_FILENO, STDOUT_FILENO);
+    g.out = fdopen(out_fd, "w");
+    avr_global_logger_set(quiet_logger);
+
+    elf_firmware_t fw;
+    memset(&fw, 0, sizeof fw);
+    if (elf_read_firmware(elf_path, &fw) != 0) {
+        fprintf(stderr, "rovi-sim: cannot read firmware %s\n", elf_path);
+        return 1;
+    }
+    g.avr = avr_make_mcu_by_name("atmega2560");
+    if (!g.avr)
+        return 1;
+    avr_init(g.avr);
+    avr_load_firmware(g.avr, &fw);
+    g.avr->frequency = SIM_FREQ;
+    g.avr->log = LOG_WARNING;
+    watchdog_first(g.avr);
+    // simavr re-polls every low-level-triggered INT pin on a timer (an ioctl each time),
+    // even while that INT is masked; that polling cost more than the CPU itself. The
+    // firmware's encoder INTs are edge triggered, so the repeat is never needed.
+    for (uint8_t i = 0; i < 8; i++)
+        avr_extint_set_strict_lvl_trig(g.avr, i, 0);
+    g.core_reset = g.avr->reset;
+    g.avr->reset = reset_hook;
+
+    if (link_open(&g.link, g.avr, (uint32_t)baud) < 0) {
+        perror("rovi-sim: openpty");
+        return 1;
+    }
+    robot_init(&g.robot, g.avr);
+    sonar_init(&g.sonar, g.avr, SONAR_I2C_ADDRESS);
+    g.sonar.present = sonar_present;
+    g.sonar.mm = (uint16_t)sonar_mm;
+
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGTERM, &sa, NULL);
+    sigaction(SIGINT, &sa, NULL);
+    signal(SIGPIPE, SIG_IGN);
+    struct stat st;
+    g.stdin_open = true;
+    g.stdin_is_pipe = fstat(STDIN_FILENO, &st) == 0 && S_ISFIFO(st.st_mode);
+    fcntl(STDIN_FILENO, F_SETFL, fcntl(STDIN_FILENO, F_GETFL) | O_NONBLOCK);
+
+    if (link_path) {
+        // A stable name for the pty, like /dev/rovi-mcu from the udev rule.
+        unlink(link_path);
+        if (symlink(g.link.path, link_path) < 0) {
+            perror("rovi-sim: --link");
+            return 1;
+        }
+    }
+    if (plain)
+        fprintf(g.out, "%s\n", g.link.path);
+    else
+        fprintf(g.out,
+                "{\"pty\": \"%s\", \"pid\": %d, \"backend\": \"simavr\", \"baud\": %ld, \"throttled\": %s, "
+                "\"link\": %s%s%s}\n",
+                g.link.path, (int)getpid(), baud ? baud : 1000000L, baud ? "true" : "false", link_path ? "\"" : "",
+                link_path ? link_path : "null", link_path ? "\"" : "");
+    fflush(g.out);
+
+    g.booted = true;
+    g.quantum = (uint64_t)quantum_us * CYCLES_PER_US;
+    g.pace = pace_on;
+    clock_gettime(CLOCK_MONOTONIC, &g.wall0);
+    g.cycle0 = g.avr->cycle;
+    uint64_t next = g.avr->cycle + g.quantum;
+    int state = cpu_Running;
+    while (!stop_requested) {
+        state = avr_run(g.avr);
+        if (state == cpu_Done || state == cpu_Crashed)
+            break;
+        if (g.avr->cycle >= next) {
+            next += g.quantum;
+            service();
+        }
+    }
+    if (state == cpu_Done || state == cpu_Crashed) {
+        fprintf(stderr, "rovi-sim: firmware %s at pc 0x%x\n", state == cpu_Done ? "stopped" : "crashed", g.avr->pc);
+        return 3;
+    }
+    // Leave without uart/thread teardown: nothing here can block on exit.
+    if (link_path)
+        unlink(link_path);
+    fflush(g.out);
+    return 0;
+}

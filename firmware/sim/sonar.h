@@ -1,0 +1,24 @@
+// sonar.h: the Hiwonder I2C ultrasonic sonar as an I2C slave on the AVR's TWI.
+// Register map (DESIGN.md): 0x00-0x01 distance mm (little-endian, 0..5000), 0x02 RGB
+// mode, 0x03-0x05 RGB1, 0x06-0x08 RGB2, 0x09-0x0E breathing cycle per channel.
+#pragma once
+#include "sim.h"
+
+#define SONAR_REGS 16
+
+typedef struct {
+    avr_t *avr;
+    avr_irq_t *to_avr;
+    uint8_t addr;
+    uint8_t regs[SONAR_REGS];
+    uint16_t mm;
+    bool present;  // answers its address
+    bool stuck;    // holds the bus: transfers never complete, the master must time out
+    bool selected;
+    int index;     // byte index in the current write transfer
+    uint8_t reg;   // register pointer
+    uint32_t reads, writes;
+} sonar_t;
+
+void sonar_init(sonar_t *s, avr_t *avr, uint8_t addr);
+void sonar_state_json(const sonar_t *s, jbuf_t *b);
