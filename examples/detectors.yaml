@@ -96,7 +96,7 @@ detectors:
     min_distance: 10
     block_size: 3
     k: 0.04
-    size: []
+    size: [320, 240]
     subpixel: true
 
   watershed:                   # touching blobs of one colour, split and counted

@@ -1,9 +1,12 @@
 """``rovi bench vision``: every detector's time per 640x480 frame, against the seed pipelines.
 
 The seed's colour and line pipelines are transcribed below as they were written and timed on
-the same synthetic frames in the same run, interleaved with rovi's detectors so that both
-see the same machine load. OpenCV runs on one thread (``cv2.setNumThreads(1)``) for the
-one-core figures. Results are checked too: the colour detector must find the seed's blobs
+the same synthetic frames in the same run, in alternating rounds with rovi's detectors so
+that both see the same machine load; within a round each pipeline takes all the frames in a
+row, as a daemon running only it would. OpenCV runs on one thread (``cv2.setNumThreads(1)``) for the
+one-core figures. ``color_ms`` is the colour detector doing the seed's job (largest blob
+per colour, no vote); its default configuration's time is under ``detectors``. Results are
+checked too: the colour detector must find the seed's blobs
 (same colours, centres and radii within half a pixel), and both line pipelines are scored
 against the scene's true line position.
 """
@@ -141,7 +144,9 @@ def run(args: Any = None) -> dict[str, Any]:
     cv2.setNumThreads(1)
     scenes = frames()
     detectors = _detectors()
-    color = next(d for d in detectors if isinstance(d, ColorDetector))
+    # the seed reports each colour's largest blob and has no vote: the same job for rovi is
+    # max_blobs 1 and no vote (the defaults' own time is under "detectors")
+    color = ColorDetector(ColorDetector.Params(max_blobs=1, vote_frames=0))
     line = next(d for d in detectors if isinstance(d, LineDetector))
     ranges = {r.name: (r.lo, r.hi) for r in color.classifier.ranges}
     line_range = line.classifier.ranges[0]
@@ -157,39 +162,39 @@ def run(args: Any = None) -> dict[str, Any]:
         for d in detectors:
             d.detect(frame)
 
-    times: dict[str, list[float]] = {d.name: [] for d in detectors}
-    times.update(seed_color=[], seed_line=[])
-    totals: list[float] = []
+    pipelines: dict[str, Any] = {
+        "seed_color": lambda f: seed_color(f, ranges),
+        "seed_job_color": color.detect,
+        "seed_line": lambda f: seed_line(f, line_range.lo, line_range.hi),
+        **{d.name: d.detect for d in detectors},
+    }
+    times: dict[str, list[float]] = {name: [] for name in pipelines}
+    rounds = max(1, -(-iterations // len(scenes)))
     start = time.perf_counter()
-    for i in range(iterations):
-        frame = scenes[i % len(scenes)][0]
-        t0 = time.perf_counter()
-        seed_color(frame, ranges)
-        t1 = time.perf_counter()
-        seed_line(frame, line_range.lo, line_range.hi)
-        times["seed_color"].append(t1 - t0)
-        times["seed_line"].append(time.perf_counter() - t1)
-        total = 0.0
-        for d in detectors:
-            t = time.perf_counter()
-            d.detect(frame)
-            elapsed = time.perf_counter() - t
-            times[d.name].append(elapsed)
-            total += elapsed
-        totals.append(total)
+    for _ in range(rounds):
+        # each pipeline takes the frames in a row, as a daemon running it would
+        for name, detect in pipelines.items():
+            for frame, _ in scenes:
+                t = time.perf_counter()
+                detect(frame)
+                times[name].append(time.perf_counter() - t)
         if budget and time.perf_counter() - start > budget:
             break
+    count = len(times["seed_color"])
+    totals = [sum(times[d.name][i] for d in detectors) for i in range(count)]
 
     p50 = {name: _ms(samples, 50) for name, samples in times.items()}
     return {
         "size": list(SIZE),
-        "frames": len(totals),
+        "frames": count,
         "threads": 1,
         "opencv": cv2.__version__,
         "detectors": {d.name: {"p50_ms": p50[d.name], "p99_ms": _ms(times[d.name], 99)} for d in detectors},
         "seed_color_ms": p50["seed_color"],
-        "color_ms": p50["color"],
-        "color_speedup": round(p50["seed_color"] / p50["color"], 2),
+        "color_ms": p50["seed_job_color"],
+        "color_speedup": round(p50["seed_color"] / p50["seed_job_color"], 2),
+        "color_params": {"max_blobs": 1, "vote_frames": 0},
+        "color_default_ms": p50["color"],
         "color_same_results": same,
         "color_max_diff_px": round(worst, 4),
         "seed_line_ms": p50["seed_line"],

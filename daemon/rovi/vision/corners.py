@@ -8,8 +8,8 @@ Config (``detectors.corners``)::
       min_distance: 10         # full-frame px between corners
       block_size: 3            # neighbourhood of the structure tensor
       k: 0.04                  # Harris free parameter
-      size: []                 # processing size, [] = full frame
-      subpixel: true           # refine to sub-pixel positions (cornerSubPix)
+      size: [320, 240]         # processing size for the search, [] = full frame
+      subpixel: true           # refine on the full-size image to sub-pixel positions
 
 Each corner is a detection labelled ``corner`` with its centre; ``rank`` 0 is the strongest.
 """
@@ -43,7 +43,7 @@ class CornersDetector(Detector):
         min_distance: float = 10.0
         block_size: int = 3
         k: float = 0.04
-        size: list[int] | None = field(default_factory=list)
+        size: list[int] | None = field(default_factory=lambda: [320, 240])
         subpixel: bool = True
 
         def __post_init__(self):
@@ -61,18 +61,23 @@ class CornersDetector(Detector):
 
     def detect(self, frame: np.ndarray) -> list[CornerDetection]:
         p = self.params
-        bgr = as_bgr(frame)
-        small = masks.shrink(bgr, self.size)
-        grey = cv2.cvtColor(small.image, cv2.COLOR_BGR2GRAY)
-        if min(grey.shape) < p.block_size + 2:
+        grey = cv2.cvtColor(as_bgr(frame), cv2.COLOR_BGR2GRAY)
+        h, w = grey.shape
+        pw, ph = masks.processing_size(grey.shape, self.size)
+        small = grey if (pw, ph) == (w, h) else cv2.resize(grey, (pw, ph), interpolation=cv2.INTER_AREA)
+        if min(small.shape) < p.block_size + 2:
             return []
-        points = cv2.goodFeaturesToTrack(grey, p.max_corners, p.quality, p.min_distance / small.scale_x,
+        sx, sy = w / pw, h / ph
+        points = cv2.goodFeaturesToTrack(small, p.max_corners, p.quality, p.min_distance / sx,
                                          blockSize=p.block_size, useHarrisDetector=True, k=p.k)
         if points is None:
             return []
-        if p.subpixel:
-            points = cv2.cornerSubPix(grey, points.astype(np.float32), (3, 3), (-1, -1), _SUBPIX)
-        return [CornerDetection(self.name, "corner", (float(x * small.scale_x), float(y * small.scale_y)), rank=i)
+        # area averaging puts a small pixel's centre half a small pixel from its full-size origin
+        points = (points.reshape(-1, 2) + 0.5) * (sx, sy) - 0.5
+        if p.subpixel and min(h, w) > 12:
+            window = (max(3, round(2 * sx)), max(3, round(2 * sy)))
+            points = cv2.cornerSubPix(grey, points.astype(np.float32).reshape(-1, 1, 2), window, (-1, -1), _SUBPIX)
+        return [CornerDetection(self.name, "corner", (float(x), float(y)), rank=i)
                 for i, (x, y) in enumerate(points.reshape(-1, 2))]
 
     def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
