@@ -50,6 +50,8 @@
 // Bus timeout per Wire operation: a stuck bus or sensor costs at most this per poll.
 #define SONAR_I2C_TIMEOUT_US 2000UL
 
-// ---- Watchdog, in interrupt-then-reset mode (see safety.cpp): a loop stuck for one timeout
-// leaves the watchdog marker, for two resets the board (boots into shutdown WATCHDOG).
+// ---- Watchdog: a loop stuck this long resets the board (boots into shutdown WATCHDOG).
 #define WATCHDOG_TIMEOUT WDTO_250MS
+// A loop stuck this long leaves the watchdog-reset marker (see safety.cpp); well inside the
+// watchdog timeout, whose 128 kHz oscillator may run fast.
+#define WATCHDOG_MARK_MS 150

@@ -4,18 +4,25 @@
 // watchdog reset the watchdog stays enabled with its shortest timeout and would reset the board
 // again during start-up unless it is switched off first.
 // The Mega's stk500v2 bootloader clears MCUSR itself before starting the sketch, so on a real
-// board a watchdog reset is also recognised by a marker that the watchdog interrupt leaves in
-// .noinit RAM: the watchdog runs in interrupt-then-reset mode, the first timeout writes the
-// marker, the second resets.
+// board a watchdog reset is also recognised by a marker in .noinit RAM (which survives a
+// reset): a Timer3 overflow interrupt (the core already runs Timer3 for PWM, ~490 Hz) writes it
+// when the loop has not come back for WATCHDOG_MARK_MS, shortly before the watchdog fires.
+// The watchdog itself stays in plain reset mode, so it resets the board even when the hang has
+// interrupts disabled.
 #include <Arduino.h>
 #include <avr/wdt.h>
 #include "config.h"
 #include "safety.h"
 
 #define WDT_MARKER 0x57444F47UL  // "WDOG"
+// Timer3 in the core's 8-bit phase-correct PWM at F_CPU/64 overflows every 510 * 64 cycles.
+#define TIMER3_OVF_PER_S (F_CPU / 64 / 510)
+#define MARK_TICKS ((uint8_t)((uint32_t)WATCHDOG_MARK_MS * TIMER3_OVF_PER_S / 1000))
+static_assert((uint32_t)WATCHDOG_MARK_MS * TIMER3_OVF_PER_S / 1000 < 255, "stall count fits a byte");
 
 static uint8_t mcusr_at_boot __attribute__((section(".noinit")));
 static volatile uint32_t wdt_marker __attribute__((section(".noinit")));
+static volatile uint8_t stall_ticks;
 static uint8_t reset_cause;
 
 void safety_read_mcusr() __attribute__((naked, used, section(".init3")));
@@ -25,32 +32,28 @@ void safety_read_mcusr() {
   wdt_disable();
 }
 
-ISR(WDT_vect) { wdt_marker = WDT_MARKER; }
+ISR(TIMER3_OVF_vect) {
+  if (stall_ticks < MARK_TICKS) {
+    stall_ticks++;
+  } else {
+    wdt_marker = WDT_MARKER;
+  }
+}
 
 uint8_t safety_reset_cause() { return reset_cause; }
-
-static void watchdog_arm() {
-  uint8_t prescaler = (WATCHDOG_TIMEOUT & 7) | ((WATCHDOG_TIMEOUT & 8) ? _BV(WDP3) : 0);
-  uint8_t sreg = SREG;
-  cli();
-  wdt_reset();
-  WDTCSR = _BV(WDCE) | _BV(WDE);
-  WDTCSR = _BV(WDIE) | _BV(WDE) | prescaler;
-  SREG = sreg;
-}
 
 void safety_begin() {
   reset_cause = mcusr_at_boot & 0x1F;
   if (wdt_marker == WDT_MARKER) reset_cause |= rovi::ResetCause::WATCHDOG;
   wdt_marker = 0;
-  watchdog_arm();
+  stall_ticks = 0;
+  TIMSK3 |= _BV(TOIE3);
+  wdt_enable(WATCHDOG_TIMEOUT);
 }
 
 void safety_kick() {
   wdt_reset();
-  // The interrupt fired (a stall of one timeout) but the loop came back: not a reset after all.
-  if (!(WDTCSR & _BV(WDIE))) {
-    wdt_marker = 0;
-    watchdog_arm();
-  }
+  stall_ticks = 0;
+  // The loop stalled long enough to leave the marker but came back: not a watchdog reset.
+  if (wdt_marker) wdt_marker = 0;
 }
