@@ -142,7 +142,7 @@ def run(args: Any = None) -> dict[str, Any]:
     iterations = getattr(args, "frames", None) or 600
     budget = getattr(args, "seconds", None)
     cv2.setNumThreads(1)
-    scenes = frames()
+    scenes = frames(min(12, iterations))
     detectors = _detectors()
     # the seed reports each colour's largest blob and has no vote: the same job for rovi is
     # max_blobs 1 and no vote (the defaults' own time is under "detectors")
