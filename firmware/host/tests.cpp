@@ -326,6 +326,7 @@ static void test_no_session() {
   r = cmd(ping, 6);
   CHECK(find(r, MsgId::PONG) == nullptr && ack_of(r).result == Result::NO_SESSION);
   CHECK(link_state().expected == 0);
+  CHECK(link_state().dropped == 0);
 }
 
 static void test_handshake() {

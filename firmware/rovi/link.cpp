@@ -6,9 +6,12 @@
 // * STOP accepts any latch value; non-zero latches (safety first, it is never refused).
 // * SET_MOTORS: channels not in the list are set to 0 (a setpoint is the whole state).
 // * RESET_ENCODERS ignores mask bits beyond the board's encoders (it moves nothing).
-// * A refused command (SHUTDOWN, RANGE, UNSUPPORTED, NO_SESSION) counts in `dropped`, as does a
-//   frame ahead of sequence; a duplicate does not (it was executed once).
-// * Every HELLO stops the motors: a new session starts from rest.
+// * A refused command (SHUTDOWN, RANGE, UNSUPPORTED) counts in `dropped`, as does a frame ahead
+//   of sequence; a duplicate does not (it was executed once), nor anything before the first
+//   HELLO (there is no session to count for).
+// * Every HELLO stops the motors: a new session starts from rest. A refused HELLO (schema
+//   mismatch, bad link timeout) also turns telemetry off.
+// * STATUS flags bit2 ("sonar ok") is the status of the latest sonar reading.
 // * A deadman expiry always sets STATUS flag bit0 but counts in `deadman_trips` only when it
 //   stopped a motor that was running (an idle host is not a fault).
 // * Refusal order: a channel the board lacks (UNSUPPORTED) before a value out of range (RANGE).
@@ -257,7 +260,7 @@ void on_frame(uint32_t now) {
     return;
   }
   if (!st.session) {
-    ack(seq, Result::NO_SESSION);
+    send_ack(seq, Result::NO_SESSION);
     return;
   }
   uint8_t behind = (uint8_t)(st.expected - seq);
