@@ -33,13 +33,14 @@ ISR(USART0_RX_vect) {
   uint8_t status = UCSR0A;
   uint8_t byte = UDR0;
   uint8_t next = (uint8_t)(rx_head + 1);
-  if ((status & _BV(DOR0)) || next == rx_tail) {
+  // Data overrun: the USART lost a byte before this one because the ISR came too late.
+  if ((status & _BV(DOR0)) && rx_lost != 0xFFFF) rx_lost++;
+  if (next == rx_tail) {
     if (rx_lost != 0xFFFF) rx_lost++;
+    return;
   }
-  if (next != rx_tail) {
-    rx_ring[rx_head] = byte;
-    rx_head = next;
-  }
+  rx_ring[rx_head] = byte;
+  rx_head = next;
 }
 
 ISR(USART0_UDRE_vect) {
