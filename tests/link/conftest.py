@@ -7,10 +7,16 @@ A backend is a separate process speaking the JSON-lines control protocol
 
 import pytest
 
+from rovi.link import simavr
 from rovi.link.control import BackendProcess
 from rovi.link.robot import open_robot
 
-BACKENDS = ["emulator"]
+# simavr runs where its harness and the firmware ELF exist or can be built; else it is skipped
+# with the reason (missing Debian packages or source tree).
+_SIMAVR_MISSING = simavr.unavailable_reason()
+BACKENDS = ["emulator",
+            pytest.param("simavr", marks=pytest.mark.skipif(_SIMAVR_MISSING is not None,
+                                                            reason=_SIMAVR_MISSING or ""))]
 
 
 def start_backend(kind: str, args=None):

@@ -1,0 +1,219 @@
+"""What each message does to the (simulated) hardware, on every backend.
+
+With ``simavr`` the real firmware ELF runs and the harness measures its pins: PWM duty and
+direction, encoder edges the firmware's ISRs count, servo pulse widths, tone frequency, the
+sonar's I2C registers. Times are simulated milliseconds (the backend's ``t_ms`` clock), so
+nothing here depends on how fast the test machine is. The firmware is the reference: where
+the emulator disagrees, the emulator is wrong.
+"""
+
+import time
+
+import pytest
+
+from rovi.link import messages as m
+from rovi.link.control import wait_until
+
+from .conftest import start_backend
+
+LINK_TIMEOUT_MS = 250
+PID_PERIOD_MS = 20
+
+
+def keep_driving(robot, values, seconds, mode=m.MotorMode.PWM, every=0.08):
+    """Renew a setpoint like an application does, faster than the deadman."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        robot.set_motors(values, mode=mode)
+        time.sleep(every)
+
+
+def at_rest(backend, wheels=2):
+    return all(abs(w["ticks_per_s"]) < 1.0 for w in backend.state()["wheels"][:wheels])
+
+
+def test_pwm_duty_and_direction_reach_the_pins_and_encoders_count(backend, robot_on):
+    robot = robot_on(backend)
+    start = [w["count"] for w in backend.state()["wheels"]]
+    robot.set_motors([100, -60, 0, 200])
+    assert wait_until(lambda: backend.state()["motors"] == [100, -60, 0, 200], 1)
+    keep_driving(robot, [100, -60, 0, 200], 0.5)
+    robot.stop()
+    assert wait_until(lambda: backend.state()["motors"] == [0, 0, 0, 0], 1)
+    assert wait_until(lambda: at_rest(backend, 4), 3)
+    moved = [w["count"] - s for w, s in zip(backend.state()["wheels"], start)]
+    assert moved[0] > 50 and moved[1] < -30 and moved[2] == 0 and moved[3] > moved[0]
+    # The firmware's counts (from its own ISRs) match what the wheels did.
+    assert wait_until(lambda: robot.encoders and robot.encoders.t > time.monotonic() - 0.1, 1)
+    counted = [w.count for w in robot.encoders.msg.wheels]
+    assert counted == pytest.approx(moved, abs=2)
+
+
+def test_ticks_mode_wheel_pid_holds_the_target_speed(backend, robot_on):
+    robot = robot_on(backend)
+    assert robot.wait_acked(robot.set_pid(0.2, 2.0, 0.0, PID_PERIOD_MS), 1) == m.Result.OK
+    keep_driving(robot, [600, -300], 1.5, mode=m.MotorMode.TICKS)
+    wheels = backend.state()["wheels"]
+    assert wheels[0]["ticks_per_s"] == pytest.approx(600, rel=0.1)
+    assert wheels[1]["ticks_per_s"] == pytest.approx(-300, rel=0.1)
+    assert robot.encoders.msg.wheels[0].ticks_per_s == pytest.approx(600, rel=0.15)
+
+
+def test_reset_encoders_zeroes_only_the_masked_counts(backend, robot_on):
+    robot = robot_on(backend)
+    backend.command({"cmd": "perturb", "wheel": 0, "ticks": 40})
+    backend.command({"cmd": "perturb", "wheel": 1, "ticks": -25})
+    assert wait_until(lambda: robot.encoders and [w.count for w in robot.encoders.msg.wheels[:2]] == [40, -25], 2)
+    assert robot.wait_acked(robot.reset_encoders(mask=0b01), 1) == m.Result.OK
+    assert wait_until(lambda: [w.count for w in robot.encoders.msg.wheels[:2]] == [0, -25], 1)
+
+
+def test_stop_zeroes_the_motors_and_silences_the_buzzer(backend, robot_on):
+    robot = robot_on(backend)
+    robot.set_motors([120, 120])
+    robot.beep(1000, 3000, 0, 1)
+    assert wait_until(lambda: backend.state()["buzzer"]["on"] and backend.state()["motors"][:2] == [120, 120], 1)
+    assert robot.stop()
+    assert wait_until(lambda: not backend.state()["buzzer"]["on"] and backend.state()["motors"][:2] == [0, 0], 0.5)
+
+
+def test_buzzer_pattern_frequency_and_beep_count(backend, robot_on):
+    robot = robot_on(backend)
+    before = backend.state()["buzzer"]["beeps"]
+    robot.beep(1900, 120, 60, 3)
+    assert wait_until(lambda: backend.state()["buzzer"]["on"], 0.5)
+    assert backend.state()["buzzer"]["freq_hz"] == pytest.approx(1900, rel=0.02)
+    assert wait_until(lambda: backend.state()["buzzer"]["beeps"] - before == 3
+                      and not backend.state()["buzzer"]["on"], 2)
+    time.sleep(0.2)
+    assert backend.state()["buzzer"]["beeps"] - before == 3  # a pattern, not a loop
+
+
+def test_rgb_duty_on_the_led_pins(backend, robot_on):
+    robot = robot_on(backend)
+    assert robot.wait_acked(robot.rgb([(0, 10, 128, 255)]), 1) == m.Result.OK
+    assert wait_until(lambda: backend.state()["rgb"][0] == pytest.approx([10, 128, 255], abs=1), 1)
+
+
+def test_servo_moves_are_interpolated_over_the_duration(backend, robot_on):
+    robot = robot_on(backend)
+    robot.servos([(0, 1000, 0), (3, 2200, 0)])
+    assert wait_until(lambda: backend.state()["servos"][0] == pytest.approx(1000, abs=3)
+                      and backend.state()["servos"][3] == pytest.approx(2200, abs=3), 1)
+    robot.servos([(0, 2000, 600)])
+    t0 = backend.state()["t_ms"]
+    assert wait_until(lambda: backend.state()["t_ms"] - t0 >= 300, 2)
+    middle = backend.state()["servos"][0]
+    assert 1200 < middle < 1800  # on its way, not jumped
+    assert wait_until(lambda: backend.state()["servos"][0] == pytest.approx(2000, abs=3), 2)
+    assert backend.state()["servos"][3] == pytest.approx(2200, abs=3)  # the other servo held
+
+
+def test_sonar_distance_is_read_over_i2c(backend, robot_on):
+    robot = robot_on(backend)
+    backend.command({"cmd": "sonar", "mm": 432})
+    assert wait_until(lambda: robot.sonar and robot.sonar.msg.mm == 432, 1)
+    assert robot.sonar.msg.status == m.SonarStatus.OK
+
+
+def test_sonar_rgb_lands_in_the_sensor_registers(backend, robot_on):
+    robot = robot_on(backend)
+    if "sonar_rgb" not in backend.state():
+        pytest.skip(f"{backend.kind} state has no sonar_rgb")
+    seq = robot.sonar_rgb(1, (1, 2, 3), (4, 5, 6), (7, 8, 9, 10, 11, 12))
+    assert robot.wait_acked(seq, 1) == m.Result.OK
+    assert wait_until(lambda: backend.state()["sonar_rgb"] == {
+        "mode": 1, "rgb1": [1, 2, 3], "rgb2": [4, 5, 6], "cycles": [7, 8, 9, 10, 11, 12]}, 1)
+
+
+def test_absent_sonar_reports_an_error_and_the_loop_keeps_running(backend, robot_on, request):
+    if backend.kind == "emulator":
+        # strict: once the emulator sends the ERROR like the firmware, drop this mark.
+        request.applymarker(pytest.mark.xfail(strict=True, reason="emulator sends no ERROR SONAR_FAULT "
+                                              "when the sonar goes ABSENT (the firmware does)"))
+    robot = robot_on(backend)
+    assert wait_until(lambda: robot.sonar and robot.sonar.msg.status == m.SonarStatus.OK, 1)
+    backend.command({"cmd": "sonar", "present": False})
+    assert wait_until(lambda: robot.sonar.msg.status == m.SonarStatus.ABSENT, 1)
+    assert wait_until(lambda: robot.session.last_error is not None
+                      and robot.session.last_error.code == m.ErrorCode.SONAR_FAULT, 1)
+    assert wait_until(lambda: robot.status is not None, 1.5)
+    uptime = robot.status.msg.uptime_ms
+    assert robot.ping() < 0.1  # still answering
+    assert wait_until(lambda: robot.status.msg.uptime_ms > uptime, 1.5)
+    assert robot.status.msg.loop_max_us < 5000
+    backend.command({"cmd": "sonar", "present": True})
+    assert wait_until(lambda: robot.sonar.msg.status == m.SonarStatus.OK, 1)
+
+
+def test_deadman_stops_the_motors_within_timeout_plus_one_pid_period(backend, robot_on):
+    robot = robot_on(backend, link_timeout_ms=LINK_TIMEOUT_MS)
+    if not {"rx_last_ms", "motors_changed_ms"} <= backend.state().keys():
+        pytest.skip(f"{backend.kind} state has no rx_last_ms / motors_changed_ms")
+    keep_driving(robot, [150, -150], 0.4)
+    assert backend.state()["motors"][:2] == [150, -150]
+    robot.session._running = False  # the host dies: no STOP, no more frames
+    robot.session._thread.join(1)
+    assert wait_until(lambda: backend.state()["motors"][:2] == [0, 0], 1.5)
+    state = backend.state()
+    silent_ms = max(state["motors_changed_ms"][:2]) - state["rx_last_ms"]
+    # Not early (beyond millis()' 1 ms tick), and no later than one PID period past the timeout.
+    assert LINK_TIMEOUT_MS - 1.1 <= silent_ms <= LINK_TIMEOUT_MS + PID_PERIOD_MS
+
+
+def test_external_reset_stops_the_board_and_the_host_handshakes_again(backend, robot_on):
+    robot = robot_on(backend)
+    events = []
+    robot.add_listener(lambda event, detail: events.append((event, detail)))
+    keep_driving(robot, [90, 90], 0.2)
+    backend.command({"cmd": "reset"})
+    assert wait_until(lambda: backend.state()["motors"][:2] == [0, 0], 0.5)
+    assert wait_until(lambda: "mcu_reset" in dict(events) and robot.state == "up", 5)
+    assert backend.state()["resets"] == 1
+    assert robot.identify.reset_cause & m.ResetCause.EXTERNAL
+    assert robot.wait_acked(robot.set_motors([90, 90]), 1) == m.Result.OK
+    assert wait_until(lambda: backend.state()["motors"][:2] == [90, 90], 1)
+
+
+def test_watchdog_resets_a_hung_loop_and_the_host_recovers(backend, robot_on):
+    robot = robot_on(backend)
+    events = []
+    robot.add_listener(lambda event, detail: events.append((event, detail)))
+    t_hang = backend.state()["t_ms"]
+    backend.command({"cmd": "hang"})
+    assert wait_until(lambda: "mcu_reset" in dict(events), 3)
+    assert "watchdog" in dict(events)["mcu_reset"].lower()
+    assert backend.state()["resets"] == 1
+    assert wait_until(lambda: robot.state == "up", 3)
+    assert robot.identify.reset_cause & m.ResetCause.WATCHDOG
+    # Two watchdog periods (interrupt, then reset) plus the time to boot and say IDENTIFY.
+    assert backend.state()["t_ms"] - t_hang < 2 * 250 + 500
+    assert robot.wait_acked(robot.set_motors([70, 70]), 1) == m.Result.OK
+    assert wait_until(lambda: backend.state()["motors"][:2] == [70, 70], 1)
+
+
+@pytest.fixture
+def simavr_backend():
+    from .conftest import _SIMAVR_MISSING
+    if _SIMAVR_MISSING:
+        pytest.skip(_SIMAVR_MISSING)
+    proc = start_backend("simavr")
+    yield proc
+    proc.stop()
+
+
+def test_stuck_sonar_bus_times_out_without_stalling_the_loop(simavr_backend, robot_on):
+    """simavr only: a sensor that holds the bus (the emulator models no I2C)."""
+    robot = robot_on(simavr_backend)
+    assert wait_until(lambda: robot.sonar and robot.sonar.msg.status == m.SonarStatus.OK, 1)
+    simavr_backend.command({"cmd": "sonar", "stuck": True})
+    assert wait_until(lambda: robot.sonar.msg.status == m.SonarStatus.TIMEOUT, 1)
+    assert robot.ping() < 0.1
+    assert wait_until(lambda: robot.status is not None, 1.5)
+    uptime = robot.status.msg.uptime_ms
+    assert wait_until(lambda: robot.status.msg.uptime_ms > uptime, 1.5)
+    # Bounded by the Wire timeouts, far below the 250 ms watchdog (one stuck transfer costs
+    # about 5 ms today, just over the firmware's own LOOP_OVERRUN_US).
+    assert robot.status.msg.loop_max_us < 10_000
+    simavr_backend.command({"cmd": "sonar", "stuck": False})
+    assert wait_until(lambda: robot.sonar.msg.status == m.SonarStatus.OK, 1)
