@@ -57,7 +57,9 @@ static void on_signal(int sig) {
 
 static void quiet_logger(avr_t *avr, const int level, const char *fmt, va_list ap) {
     (void)avr;
-    if (level <= LOG_WARNING)
+    // simavr warns about every OCR write in a timer mode it does not model; the duty is
+    // read from the registers anyway (pins.c), so only errors are worth showing.
+    if (level <= LOG_ERROR)
         vfprintf(stderr, fmt, ap);
 }
 

@@ -13,6 +13,27 @@ avr_irq_t *pin_irq(avr_t *avr, int arduino_pin) {
     return avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(MEGA_PIN_PORT[arduino_pin]), MEGA_PIN_BIT[arduino_pin]);
 }
 
+// Levels the harness drives into input pins, per port ('A'..'L'). simavr re-evaluates
+// every input pin on each PORT or DDR write and, for a pin with its pull-up on, raises it
+// to 1 over whatever the outside drives; declaring the driven bits as the port's
+// "external" value makes those writes keep our level instead.
+static struct {
+    uint8_t mask, value;
+} driven[16];
+
+void pin_drive(avr_t *avr, int arduino_pin, int level) {
+    if (arduino_pin < 0 || arduino_pin >= MEGA_PIN_COUNT)
+        return;
+    char port = MEGA_PIN_PORT[arduino_pin];
+    uint8_t bit = (uint8_t)(1u << MEGA_PIN_BIT[arduino_pin]);
+    int i = port - 'A';
+    driven[i].mask |= bit;
+    driven[i].value = level ? (driven[i].value | bit) : (driven[i].value & (uint8_t)~bit);
+    avr_ioport_external_t ext = {.name = (unsigned long)port, .mask = driven[i].mask, .value = driven[i].value};
+    avr_ioctl(avr, AVR_IOCTL_IOPORT_SET_EXTERNAL(port), &ext);
+    avr_raise_irq(pin_irq(avr, arduino_pin), level ? 1 : 0);
+}
+
 void jb_printf(jbuf_t *b, const char *fmt, ...) {
     if (b->len >= sizeof b->data)
         return;

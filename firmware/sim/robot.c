@@ -13,8 +13,8 @@ static const uint8_t QUAD_B[4] = {0, 0, 1, 1};
 
 static void wheel_drive_pins(wheel_t *w) {
     int s = (int)(((w->phase % 4) + 4) % 4);
-    avr_raise_irq(w->a, QUAD_A[s]);
-    avr_raise_irq(w->b, QUAD_B[s]);
+    pin_drive(w->avr, w->pin_a, QUAD_A[s]);
+    pin_drive(w->avr, w->pin_b, QUAD_B[s]);
 }
 
 // Forward = A leads B: A changes to differ from B. An ISR on A that counts +1 when
@@ -49,8 +49,9 @@ void robot_init(robot_t *r, avr_t *avr) {
         meter_attach(&w->in2, avr, MOTOR_IN2_PINS[i], 5 * ms);
     }
     for (int i = 0; i < ENCODER_COUNT && i < MOTOR_COUNT; i++) {
-        r->wheel[i].a = pin_irq(avr, ENCODER_A_PINS[i]);
-        r->wheel[i].b = pin_irq(avr, ENCODER_B_PINS[i]);
+        r->wheel[i].avr = avr;
+        r->wheel[i].pin_a = ENCODER_A_PINS[i];
+        r->wheel[i].pin_b = ENCODER_B_PINS[i];
         wheel_drive_pins(&r->wheel[i]);
     }
     for (int i = 0; i < SERVO_COUNT; i++)
@@ -126,8 +127,9 @@ void robot_after_reset(robot_t *r) {
         w->todo = 0;
         if (i < ENCODER_COUNT) {
             // The reset cleared the PIN registers; toggle so the level goes through.
-            avr_raise_irq(w->a, !QUAD_A[((w->phase % 4) + 4) % 4]);
-            avr_raise_irq(w->b, !QUAD_B[((w->phase % 4) + 4) % 4]);
+            int s = (int)(((w->phase % 4) + 4) % 4);
+            pin_drive(r->avr, w->pin_a, !QUAD_A[s]);
+            pin_drive(r->avr, w->pin_b, !QUAD_B[s]);
             wheel_drive_pins(w);
         }
     }

@@ -12,7 +12,8 @@
 
 typedef struct {
     meter_t pwm, in1, in2;
-    avr_irq_t *a, *b;
+    avr_t *avr;
+    int pin_a, pin_b;
     int64_t phase;        // quadrature state index: +1 per quarter cycle forward
     int64_t count;        // A edges, signed: the firmware's count if it counts A edges
     double pos;           // wheel position in quarter cycles (continuous, includes pushes)

@@ -16,6 +16,8 @@ static inline double cycles_ms(uint64_t cycles) { return cycles / (double)CYCLES
 
 // The IRQ of an Arduino Mega digital pin (board.h numbers), via the core's variant table.
 avr_irq_t *pin_irq(avr_t *avr, int arduino_pin);
+// Drive an input pin from outside (an encoder), so that it stays at that level.
+void pin_drive(avr_t *avr, int arduino_pin, int level);
 
 // A growable-enough text buffer for JSON replies.
 typedef struct {
