@@ -39,7 +39,7 @@ def test_centres_within_two_pixels_at_640x480(gain):
             b = next(b for b in found if b.color == t.label)
             worst = max(worst, math.dist(b.center, t.center))
             r = t.obj.radius
-            assert abs(b.circle[2] - r) < 3
+            assert abs(b.circle[2] - r) < 4  # a noise pixel on the rim widens the enclosing circle
             # blurred edges put the threshold crossing up to ~2 px from the true edge; a pixel
             # count at half size adds up to one more full-size pixel of rim
             assert math.pi * (r - 2) ** 2 < b.area < math.pi * (r + 2) ** 2

@@ -75,6 +75,7 @@ def test_watershed_counts_touching_balls():
     assert len(found) == 4 and {d.count for d in found} == {4}
     for ball in objs[:4]:
         assert min(math.dist(d.center, ball.center) for d in found) < 4
+    assert sorted(round(d.radius / 5) for d in found) == [6, 7, 8, 8]  # inscribed radii ~ 30, 35, 40, 40
     assert sorted(d.index for d in found) == [0, 1, 2, 3]
 
 

@@ -13,8 +13,10 @@ thresholds across gains 0.6-1.4) or BGR triples.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
+from statistics import NormalDist
 from typing import Iterator, Union
 
 import cv2
@@ -131,13 +133,26 @@ def render(scene: Scene, size: tuple[int, int] = (640, 480),
     frame = np.empty((h, w, 3), np.uint8)
     frame[:] = bgr(scene.background)
     truths = [_draw(frame, obj, size) for obj in scene.objects]
+    if scene.blur <= 1 and scene.gain == 1.0 and scene.noise <= 0:
+        return frame, truths
     image = frame.astype(np.float32)
     if scene.blur > 1:
         image = cv2.GaussianBlur(image, (scene.blur | 1, scene.blur | 1), 0)
-    image *= scene.gain
     if scene.noise > 0:
-        image += rng.normal(0.0, scene.noise, image.shape).astype(np.float32)
-    return np.clip(image + 0.5, 0, 255).astype(np.uint8), truths
+        noise = np.take(_normal_quantiles(), rng.integers(0, 1 << 16, image.shape, dtype=np.uint16))
+        image = cv2.scaleAdd(noise, float(scene.noise), image * np.float32(scene.gain))
+    elif scene.gain != 1.0:
+        image = image * np.float32(scene.gain)
+    # rounds to nearest and saturates to 0-255 in one pass
+    return cv2.convertScaleAbs(np.maximum(image, 0, out=image)), truths
+
+
+@functools.lru_cache(maxsize=1)
+def _normal_quantiles() -> np.ndarray:
+    """Standard normal values at 65536 evenly spaced probabilities: indexing it with uniform
+    16-bit integers draws Gaussian noise four times faster than ``Generator.normal``."""
+    dist = NormalDist()
+    return np.array([dist.inv_cdf((i + 0.5) / (1 << 16)) for i in range(1 << 16)], np.float32)
 
 
 def _fixed(points) -> np.ndarray:

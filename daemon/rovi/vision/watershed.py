@@ -15,7 +15,9 @@ Config (``detectors.watershed``)::
 The distance to the mask's edge peaks once per round object. A peak that lies inside the
 inscribed disc of a higher one belongs to the same object (ridges between overlapping discs
 make such peaks); each remaining peak seeds a marker (a disc of half its depth) and
-``cv2.watershed`` on the frame grows them over the mask, meeting between the objects. Each object is a detection with ``index`` and the frame's ``count``.
+``cv2.watershed`` on the frame grows them over the mask, meeting between the objects. An
+object's ``center`` is its peak (the centre of the largest circle inside it, which touching
+neighbours do not pull aside), its area and bbox those of its watershed region. Each object is a detection with ``index`` and the frame's ``count``.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from rovi.vision.color import DRAW_BGR
 @dataclass(slots=True)
 class WatershedDetection(Detection):
     area: float = 0.0
+    radius: float = 0.0  # of the largest circle inside the object, centred on ``center``
     index: int = 0
     count: int = 0
 
@@ -79,17 +82,18 @@ class WatershedDetector(masks.ColorBased):
         cv2.watershed(small.image, markers)
         n = len(centres) + 1
         found = []
-        for label in range(2, n + 1):
+        for label, (px, py) in zip(range(2, n + 1), centres):
             region = ((markers == label) & (mask > 0)).astype(np.uint8)
             m = cv2.moments(region, binaryImage=True)
             area = m["m00"] * small.scale_x * small.scale_y
             if area <= p.min_area:
                 continue
             x, y, w, h = cv2.boundingRect(region)
+            cx, cy = _summit(dist, px, py)
             found.append(WatershedDetection(
-                self.name, p.color, (m["m10"] / m["m00"] * small.scale_x, m["m01"] / m["m00"] * small.scale_y),
+                self.name, p.color, (cx * small.scale_x, cy * small.scale_y),
                 (round(x * small.scale_x), round(y * small.scale_y), round(w * small.scale_x), round(h * small.scale_y)),
-                area=area))
+                area=area, radius=float(dist[py, px]) * scale))
         found.sort(key=lambda d: (d.center[1], d.center[0]))
         for i, d in enumerate(found):
             d.index, d.count = i, len(found)
@@ -116,3 +120,18 @@ def _centres(dist: np.ndarray, min_distance: float, min_depth: float) -> list[tu
         if all(math.hypot(x - kx, y - ky) > max(min_distance, dist[ky, kx]) for kx, ky in kept):
             kept.append((x, y))
     return kept
+
+
+def _summit(dist: np.ndarray, x: int, y: int) -> tuple[float, float]:
+    """Sub-pixel position of a distance peak: a parabola through it and its two neighbours
+    along each axis."""
+    h, w = dist.shape
+    out = []
+    for axis, (i, n) in enumerate(((x, w), (y, h))):
+        if not 0 < i < n - 1:
+            out.append(float(i))
+            continue
+        lo, mid, hi = (dist[y, i - 1], dist[y, i], dist[y, i + 1]) if axis == 0 else (dist[i - 1, x], dist[i, x], dist[i + 1, x])
+        curve = lo - 2 * mid + hi
+        out.append(i + (0.5 * (lo - hi) / curve if curve < 0 else 0.0))
+    return out[0], out[1]
