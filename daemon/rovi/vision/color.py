@@ -27,7 +27,7 @@ The detector keeps tracking state between calls, so give each camera stream its 
 from __future__ import annotations
 
 import math
-from collections import deque
+from collections import Counter, deque
 from dataclasses import dataclass, field
 
 import cv2
@@ -125,17 +125,14 @@ class ColorDetector(masks.ColorBased):
         self.window.append(top.color if top else "none")
         if len(self.window) < self.params.vote_frames:
             return None
-        votes: dict[str, int] = {}
-        for label in self.window:
-            votes[label] = votes.get(label, 0) + 1
-        winner = max(votes, key=votes.__getitem__)
-        count = votes[winner]
+        votes = Counter(self.window)
+        winner, count = votes.most_common(1)[0]
         if count * 2 <= len(self.window):
-            winner = "none"
+            winner = "none"  # no majority
         shown = top if top is not None and top.color == winner else None
-        return ColorVote("color", winner, shown.center if shown else None, shown.bbox if shown else None,
-                         confidence=votes[winner] / len(self.window) if winner in votes else 0.0,
-                         votes=dict(votes), frames=len(self.window))
+        return ColorVote(self.name, winner, shown.center if shown else None, shown.bbox if shown else None,
+                         confidence=votes.get(winner, 0) / len(self.window), votes=dict(votes),
+                         frames=len(self.window))
 
     def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
         out = as_bgr(frame).copy()
