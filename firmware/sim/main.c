@@ -18,6 +18,7 @@
 #include <unistd.h>
 
 #include "avr_extint.h"
+#include "avr_timer.h"
 #include "link.h"
 #include "robot.h"
 #include "sim_elf.h"
@@ -76,6 +77,28 @@ static void watchdog_first(avr_t *avr) {
     *link = wd->next;
     wd->next = avr->io_port;
     avr->io_port = wd;
+}
+
+// simavr 1.6 has no phase-correct PWM modes (WGM 1..3) on the 16-bit timers; the Arduino
+// core puts timers 1, 3, 4 and 5 in mode 1, and the firmware counts Timer3 overflows. In an
+// unsupported mode the overflow interrupt fired back to back and starved the loop (a 2 ms
+// ping, 5 ms loop iterations). Phase-correct n-bit counts 2 * (2^n - 1) ticks a period; a
+// fast PWM one bit wider counts 2^(n+1), within 0.4 %, so overflows come at the right rate.
+// (The PWM duty is read from the registers, pins.c, so the waveform's shape does not matter.)
+static void timers_phase_correct_as_fast(avr_t *avr) {
+    for (avr_io_t *io = avr->io_port; io; io = io->next) {
+        if (strcmp(io->kind, "timer"))
+            continue;
+        avr_timer_t *t = (avr_timer_t *)io;
+        if (t->wgm_op[0].size != 16)
+            continue;
+        for (int mode = 1; mode <= 3; mode++) {
+            if (t->wgm_op[mode].kind != avr_timer_wgm_none)
+                continue;
+            t->wgm_op[mode].kind = avr_timer_wgm_fast_pwm;
+            t->wgm_op[mode].size = (uint8_t)(8 + mode);
+        }
+    }
 }
 
 static void unpatch_hang(void) {
@@ -388,6 +411,7 @@ int main(int argc, char **argv) {
     g.avr->frequency = SIM_FREQ;
     g.avr->log = LOG_WARNING;
     watchdog_first(g.avr);
+    timers_phase_correct_as_fast(g.avr);
     // simavr re-polls every low-level-triggered INT pin on a timer (an ioctl each time),
     // even while that INT is masked; that polling cost more than the CPU itself. The
     // firmware's encoder INTs are edge triggered, so the repeat is never needed.
