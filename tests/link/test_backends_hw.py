@@ -212,8 +212,7 @@ def test_stuck_sonar_bus_times_out_without_stalling_the_loop(simavr_backend, rob
     assert wait_until(lambda: robot.status is not None, 1.5)
     uptime = robot.status.msg.uptime_ms
     assert wait_until(lambda: robot.status.msg.uptime_ms > uptime, 1.5)
-    # Bounded by the Wire timeouts, far below the 250 ms watchdog (one stuck transfer costs
-    # about 5 ms today, just over the firmware's own LOOP_OVERRUN_US).
-    assert robot.status.msg.loop_max_us < 10_000
+    # One stuck transfer costs the 2 ms Wire timeout, under the firmware's LOOP_OVERRUN_US.
+    assert robot.status.msg.loop_max_us < 5000
     simavr_backend.command({"cmd": "sonar", "stuck": False})
     assert wait_until(lambda: robot.sonar.msg.status == m.SonarStatus.OK, 1)
