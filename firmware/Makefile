@@ -3,10 +3,16 @@
 # make -C firmware elf        only the ELF and its budget check
 # make -C firmware check      only the host tests and the fuzz run
 # make -C firmware upload PORT=/dev/ttyACM0
+# BAUD=N (any target) builds for another baud rate than the protocol's DEFAULT_BAUD, into
+# build/rovi-N.elf / .hex (own object directory, so the default build stays as it is).
 .PHONY: all elf check host-test fuzz upload clean
 
-ELF        := build/rovi.elf
-HEX        := build/rovi.hex
+ifdef BAUD
+VARIANT    := -$(BAUD)
+SUBMAKE    := OBJDIR=../build/avr$(VARIANT) BAUD=$(BAUD)
+endif
+ELF        := build/rovi$(VARIANT).elf
+HEX        := build/rovi$(VARIANT).hex
 # Budget of issue 3: 32 KB of the Mega's 256 KB flash, 4 KB of its 8 KB RAM.
 FLASH_MAX  := 32768
 RAM_MAX    := 4096
@@ -19,10 +25,10 @@ elf: $(ELF)
 	@./tools/budget.sh $(ELF) $(FLASH_MAX) $(RAM_MAX)
 
 $(ELF): $(SKETCH) avr.mk
-	$(MAKE) -C rovi -f ../avr.mk --no-print-directory >build.log 2>&1 || { cat build.log; rm -f build.log; exit 1; }
-	@rm -f build.log
-	cp build/avr/rovi.elf $(ELF)
-	cp build/avr/rovi.hex $(HEX)
+	$(MAKE) -C rovi -f ../avr.mk --no-print-directory $(SUBMAKE) >build$(VARIANT).log 2>&1 || { cat build$(VARIANT).log; rm -f build$(VARIANT).log; exit 1; }
+	@rm -f build$(VARIANT).log
+	cp build/avr$(VARIANT)/rovi.elf $(ELF)
+	cp build/avr$(VARIANT)/rovi.hex $(HEX)
 
 check: host-test fuzz
 
@@ -37,5 +43,5 @@ upload: $(ELF)
 	avrdude -p atmega2560 -c wiring -P $(PORT) -b 115200 -D -U flash:w:$(HEX):i
 
 clean:
-	rm -rf build build.log
+	rm -rf build build*.log
 	$(MAKE) -C host clean --no-print-directory

@@ -5,8 +5,11 @@ BOARD_SUB    = atmega2560
 ARDUINO_DIR  = /usr/share/arduino
 ARDUINO_LIBS = Wire
 TARGET       = rovi
-OBJDIR       = ../build/avr
+OBJDIR      ?= ../build/avr
 # Debian's gcc-avr 5.4 lacks DECIMAL_DIG, which the core's WString.cpp needs.
 CPPFLAGS    += -DDECIMAL_DIG=17
+ifdef BAUD
+CPPFLAGS    += -DSERIAL_BAUD=$(BAUD)UL
+endif
 CXXFLAGS    += -Wall -Wextra -Wno-type-limits
 include /usr/share/arduino/Arduino.mk

@@ -11,7 +11,10 @@
 #define FW_PATCH 0
 
 // ---- Serial link (USART0, our own ISRs, see serial.cpp).
+// `make -C firmware BAUD=115200` builds build/rovi-115200.elf for a host that cannot do 1 Mbaud.
+#ifndef SERIAL_BAUD
 #define SERIAL_BAUD rovi::DEFAULT_BAUD
+#endif
 // The receive ring is the protocol's receive window: the host keeps fewer unacked bytes than
 // this in flight, so the ring cannot overflow while the loop keeps up.
 #define SERIAL_RX_RING rovi::RX_BUFFER
