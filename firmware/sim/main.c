@@ -266,7 +266,6 @@ static void handle_command(const char *line) {
     } else {
         reply_error("unknown cmd '%s'", cmd);
     }
-    fflush(g.out);
 }
 
 static void read_commands(void) {
@@ -287,8 +286,10 @@ static void read_commands(void) {
         for (ssize_t i = 0; i < n; i++) {
             if (buf[i] == '\n') {
                 g.line[g.line_len] = 0;
-                if (g.line_len)
+                if (g.line_len) {
                     handle_command(g.line);
+                    fflush(g.out);
+                }
                 g.line_len = 0;
             } else if (g.line_len + 1 < sizeof g.line) {
                 g.line[g.line_len++] = buf[i];
