@@ -13,6 +13,7 @@
 #include <vector>
 #include "fake_hal.h"
 #include "frame.h"
+#include "hal.h"
 #include "json.h"
 #include "link.h"
 
@@ -686,7 +687,24 @@ static void test_backpressure() {
   std::vector<Reply> r = drain();
   CHECK(ack_of(r).result == Result::OK);
 
+  current = "telemetry faster than the link leaves room for commands";
+  session(1, 1, 1);
+  for (int i = 0; i < 20; i++) {
+    hal.now_ms++;
+    link_poll();  // nothing drains: the transmit ring fills with telemetry
+  }
+  CHECK(serial_tx_free() >= LINK_REPLY_ROOM);
+  put(beep(), 1);
+  link_poll();
+  CHECK(hal.beeps == 1);
+  hal.tx.clear();
+  hal.beeps = 0;
+
   current = "a burst of commands is acked in full";
+  session();
+  put(beep(), 1);
+  link_poll();
+  drain();
   for (int i = 0; i < 20; i++) put(beep(), (uint8_t)(2 + i));
   int acks = 0;
   for (int i = 0; i < 10 && (acks < 20); i++) {

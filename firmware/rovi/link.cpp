@@ -386,7 +386,9 @@ void link_poll() {
   bool telemetry_sent = false;
   for (uint8_t i = 0; i < T_COUNT && !telemetry_sent; i++) {
     if (!st.session || !st.period_ms[i] || (int32_t)(now - st.due_ms[i]) < 0) continue;
-    if (serial_tx_free() < MAX_WIRE_FRAME || !send_telemetry(i, now)) continue;
+    // Telemetry never takes the room kept for answers, so a link too slow for the asked
+    // telemetry rate still carries every command and its ACK.
+    if (serial_tx_free() < LINK_REPLY_ROOM + MAX_WIRE_FRAME || !send_telemetry(i, now)) continue;
     telemetry_sent = true;
     st.due_ms[i] += st.period_ms[i];
     // After a stall, skip the missed periods instead of sending a burst.
