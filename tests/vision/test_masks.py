@@ -31,7 +31,7 @@ def test_hue_wrap_covers_both_ends(noise):
     classifier = masks.ColorClassifier((red,))
     hsv = cv2.cvtColor(noise, cv2.COLOR_BGR2HSV)
     expected = ((hsv[..., 0] >= 170) | (hsv[..., 0] <= 10)) & (hsv[..., 1] >= 43) & (hsv[..., 2] >= 46)
-    got = classifier.bits(noise) > 0
+    got = classifier.mask(classifier.bits(noise), "red") > 0
     assert np.array_equal(got, expected)
     assert (got & (hsv[..., 0] >= 170)).any() and (got & (hsv[..., 0] <= 10)).any()
 
@@ -63,3 +63,17 @@ def test_too_many_colours_is_a_config_error():
     ranges = tuple(ColorRange(f"c{i}", "lab", (0, 0, 0), (255, 255, 255)) for i in range(9))
     with pytest.raises(ConfigError):
         masks.ColorClassifier(ranges)
+
+
+def test_detectors_share_one_table_and_keep_exact_masks(noise):
+    lab = {name: ColorRange(name, "lab", (10, 20 + i, 30), (200, 220 - i, 230)) for i, name in enumerate("abcd")}
+    first = masks.ColorClassifier((lab["a"], lab["b"], lab["c"]))
+    second = masks.ColorClassifier((lab["d"], lab["a"]))
+    third = masks.ColorClassifier((lab["b"],))
+    assert first.table is second.table is third.table  # announced before the first build
+    converted = cv2.cvtColor(noise, cv2.COLOR_BGR2LAB)
+    for classifier in (first, second, third):
+        bits = classifier.bits(noise)
+        for rng in classifier.ranges:
+            assert np.array_equal(classifier.mask(bits, rng.name) > 0, cv2.inRange(converted, rng.lo, rng.hi) > 0)
+    assert len({first.bit("a"), first.bit("b"), first.bit("c"), second.bit("d")}) == 4

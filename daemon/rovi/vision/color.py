@@ -106,8 +106,7 @@ class ColorDetector(masks.ColorBased):
         bits = self.classifier.bits(small.image)
         found: list[Detection] = []
         for name in self.classifier.names:
-            mask = bits if len(self.classifier.names) == 1 else self.classifier.mask(bits, name)
-            box, x0, y0 = masks.clean_region(mask, p.open, p.close)
+            box, x0, y0 = masks.clean_region(self.classifier.mask(bits, name), p.open, p.close)
             blobs = blobs_in(box, small, p.min_area, p.max_blobs, "color", name, (x0, y0))
             ids = self.trackers[name].update([b.center for b in blobs], self._ids)
             for blob, (track_id, age) in zip(blobs, ids):

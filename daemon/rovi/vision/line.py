@@ -127,7 +127,8 @@ class LineDetector(masks.ColorBased):
             return None
         if self.params.blur > 1:
             strip = cv2.GaussianBlur(strip, (self.params.blur, self.params.blur), 3)
-        mask = masks.clean(self.classifier.bits(strip), self.params.open)
+        classifier = self.classifier
+        mask = masks.clean(classifier.mask(classifier.bits(strip), classifier.names[0]), self.params.open)
         contours = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]
         best, best_area = None, self.params.min_area
         for c in contours:

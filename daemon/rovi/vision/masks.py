@@ -1,8 +1,8 @@
 """Colour masks shared by the colour-based detectors: shrink, blur, classify, clean.
 
-Classifying pixels goes through one lookup table per thresholds selection: for every 24-bit
-BGR value it holds a bit per colour, computed once with OpenCV's own LAB/HSV conversion and
-``inRange``. A frame then costs one table lookup for all its colours instead of a LAB
+Classifying pixels goes through a lookup table: for every 24-bit BGR value it holds a bit per
+colour (up to eight, shared between detectors), computed once with OpenCV's own LAB/HSV
+conversion and ``inRange``. A frame then costs one table lookup for all its colours instead of a LAB
 conversion (the dearest step of the seed pipeline) plus an ``inRange`` per colour, and the
 masks are bit-for-bit those of the seed's ``cvtColor`` + ``inRange``.
 """
@@ -10,6 +10,9 @@ masks are bit-for-bit those of the seed's ``cvtColor`` + ``inRange``.
 from __future__ import annotations
 
 import functools
+import threading
+import weakref
+from collections import deque
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -24,8 +27,7 @@ from rovi.vision.thresholds import MAX_COLORS, ColorRange
 _CONVERSION = {"lab": cv2.COLOR_BGR2LAB, "hsv": cv2.COLOR_BGR2HSV}
 
 
-@functools.lru_cache(maxsize=8)
-def _table(ranges: tuple[ColorRange, ...]) -> np.ndarray:
+def _build(ranges: tuple[ColorRange, ...]) -> np.ndarray:
     """Bit i of ``table[r << 16 | g << 8 | b]`` says whether that BGR value is colour i."""
     table = np.zeros(1 << 24, np.uint8)
     b = np.arange(256, dtype=np.uint8)
@@ -43,6 +45,49 @@ def _table(ranges: tuple[ColorRange, ...]) -> np.ndarray:
             out |= in_range(converted[rng.space], rng) & np.uint8(1 << bit)
     table.flags.writeable = False
     return table
+
+
+class _Tables:
+    """Lookup tables shared between classifiers (16 MB each, so one per detector would add up).
+
+    Classifiers announce their colours when made; the first one to need a table gets one
+    holding its colours plus as many announced others as fit in eight bits, so the
+    detectors of one config usually share a single table. A table lives as long as a
+    classifier uses it, and the last two built stay for detectors made again (tests,
+    ``rovi detect`` runs).
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._wanted: deque[ColorRange] = deque(maxlen=64)
+        self._built: list[tuple[tuple[ColorRange, ...], weakref.ref]] = []
+        self._recent: deque[np.ndarray] = deque(maxlen=2)
+
+    def announce(self, ranges: tuple[ColorRange, ...]) -> None:
+        with self._lock:
+            self._wanted.extend(r for r in ranges if r not in self._wanted)
+
+    def get(self, ranges: tuple[ColorRange, ...]) -> tuple[np.ndarray, dict[ColorRange, int]]:
+        """A table covering ``ranges`` and the bit of each range in it."""
+        with self._lock:
+            self._built = [(have, ref) for have, ref in self._built if ref() is not None]
+            for have, ref in self._built:
+                table = ref()
+                if table is not None and set(ranges) <= set(have):
+                    return table, {r: have.index(r) for r in ranges}
+            union = list(dict.fromkeys(ranges))
+            for r in reversed(self._wanted):  # the most recently announced first
+                if len(union) == MAX_COLORS:
+                    break
+                if r not in union:
+                    union.append(r)
+            table = _build(tuple(union))
+            self._built.append((tuple(union), weakref.ref(table)))
+            self._recent.append(table)
+            return table, {r: union.index(r) for r in ranges}
+
+
+_TABLES = _Tables()
 
 
 def in_range(converted: np.ndarray, rng: ColorRange) -> np.ndarray:
@@ -64,22 +109,35 @@ class ColorClassifier:
         self.ranges = ranges
         self.names = tuple(r.name for r in ranges)
         self._table: np.ndarray | None = None
+        self._bits: dict[str, int] = {}
+        _TABLES.announce(ranges)
+
+    def _load(self) -> np.ndarray:
+        if self._table is None:  # built on first use so that config checks stay fast
+            table, bits = _TABLES.get(self.ranges)
+            self._bits = {r.name: 1 << bit for r, bit in bits.items()}
+            self._table = table
+        return self._table
 
     @property
     def table(self) -> np.ndarray:
-        if self._table is None:  # built on first use so that config checks stay fast
-            self._table = _table(self.ranges)
-        return self._table
+        return self._load()
+
+    def bit(self, name: str) -> int:
+        """The value of colour ``name``'s bit in ``bits`` images."""
+        self._load()
+        return self._bits[name]
 
     def bits(self, bgr: np.ndarray) -> np.ndarray:
-        """uint8 image whose bit i is set where the pixel is colour i."""
+        """uint8 image of colour bits per pixel; ``mask`` picks one colour out of it (the
+        table may hold other detectors' colours too)."""
         bgra = cv2.cvtColor(bgr, cv2.COLOR_BGR2BGRA)
         index = np.bitwise_and(bgra.view("<u4")[..., 0], 0xFFFFFF)
         return np.take(self.table, index)
 
     def mask(self, bits: np.ndarray, name: str) -> np.ndarray:
         """Non-zero where ``bits`` has colour ``name`` (values 0 or the colour's bit)."""
-        return cv2.bitwise_and(bits, 1 << self.names.index(name))
+        return cv2.bitwise_and(bits, self.bit(name))
 
 
 @dataclass(frozen=True)
@@ -176,8 +234,7 @@ class ColorMasks:
         (see ``clean_region``): (box, x0, y0) per colour, an empty box when absent."""
         small = shrink(bgr, self.size, self.blur)
         bits = self.classifier.bits(small.image)
-        one = len(self.names) == 1
-        return small, {name: clean_region(bits if one else self.classifier.mask(bits, name), self.open, self.close, margin)
+        return small, {name: clean_region(self.classifier.mask(bits, name), self.open, self.close, margin)
                        for name in self.names}
 
 
