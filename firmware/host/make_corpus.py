@@ -4,6 +4,9 @@
 corpus/frame: the wire bytes of every golden vector, one file each, plus all of them in a row.
 corpus/link:  operation scripts for fuzz_link.cpp (see its header): a handshake followed by
               each host command, time steps and a corrupted frame.
+The files named by a SHA-1 are libFuzzer's own finds, merged in with
+    build/fuzz_T -merge=1 corpus/T build/corpus-T
+so every run starts from the coverage earlier runs reached.
 """
 import json
 import struct
