@@ -3,12 +3,13 @@
 The seed's colour and line pipelines are transcribed below as they were written and timed on
 the same synthetic frames in the same run, in alternating rounds with rovi's detectors so
 that both see the same machine load; within a round each pipeline takes all the frames in a
-row, as a daemon running only it would. OpenCV runs on one thread (``cv2.setNumThreads(1)``) for the
-one-core figures. ``color_ms`` is the colour detector doing the seed's job (largest blob
-per colour, no vote); its default configuration's time is under ``detectors``. Results are
-checked too: the colour detector must find the seed's blobs
-(same colours, centres and radii within half a pixel), and both line pipelines are scored
-against the scene's true line position.
+row, as a daemon running only it would. OpenCV runs on one thread (``cv2.setNumThreads(1)``)
+for the one-core figures. ``color_ms`` is the colour detector doing the seed's job (largest
+blob per colour, no vote); its default configuration's time is under ``detectors``.
+
+Results are checked too: the colour detector must find the seed's blobs (same colours,
+centres and radii within half a pixel), and both line pipelines are scored against the
+scene's true line position.
 """
 
 from __future__ import annotations
