@@ -20,8 +20,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "state, sonar, perturb, hang, reset, silent, quit.")
     p.add_argument("--json", action="store_true", help="first stdout line is a JSON object with pty and pid")
     p.add_argument("--baud", type=int, default=None,
-                   help="throttle the UART to this baud rate (wire-true timing); default: unthrottled")
-    p.add_argument("--elf", default=None, help="firmware ELF (default firmware/build/rovi.elf, built if missing)")
+                   help="throttle the UART to this baud rate (wire-true timing) and run the firmware built "
+                   "for it (build/rovi-N.elf unless N is the default 1000000); default: unthrottled")
+    p.add_argument("--elf", default=None, help="firmware ELF (default firmware/build/rovi.elf or rovi-BAUD.elf, "
+                   "built if missing)")
     p.add_argument("--link", metavar="PATH", help="also make PATH a symlink to the pty (a stable port name)")
     p.add_argument("--no-sonar", action="store_true", help="no sonar on the I2C bus")
     p.add_argument("--quantum-us", type=int, default=None, help="pacing and I/O period (default 250 us)")
@@ -35,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.baud is not None and not 300 <= args.baud <= 4_000_000:
         raise ConfigError(f"--baud: {args.baud} is outside 300..4000000")
-    paths = simavr.ensure_built(elf=args.elf, rebuild=args.rebuild)
+    paths = simavr.ensure_built(elf=args.elf, rebuild=args.rebuild, baud=args.baud)
     argv = simavr.harness_argv(paths, baud=args.baud, json_line=args.json, link=args.link,
                                no_sonar=args.no_sonar, quantum_us=args.quantum_us)
     os.execv(argv[0], argv)

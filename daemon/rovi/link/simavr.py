@@ -4,6 +4,9 @@ The harness and the firmware ELF are built from the source tree (they are not pa
 ``make -C firmware elf`` and ``make -C firmware/sim``, run only when an output is missing
 (``rebuild=True`` asks make every time; make itself skips what is up to date).
 The tree is found from ``ROVI_SOURCE`` or, for a checkout, relative to this file.
+A baud rate other than the protocol's 1 Mbaud uses the firmware built for it
+(``make -C firmware elf BAUD=N`` -> ``build/rovi-N.elf``), so the MCU's UART and the
+harness's throttled wire agree.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rovi.errors import LinkError
+from rovi.link import messages as m
 
 # Debian packages the harness needs (DESIGN.md, toolchain facts).
 HEADERS = (Path("/usr/include/simavr/sim_avr.h"), Path("/usr/include/simavr/parts/uart_pty.h"))
@@ -54,10 +58,15 @@ def find_source() -> Path:
                          "run it from a checkout or set ROVI_SOURCE")
 
 
-def paths(elf: str | os.PathLike | None = None) -> SimPaths:
+def _variant(baud: int | None) -> str | None:
+    return str(int(baud)) if baud and int(baud) != m.DEFAULT_BAUD else None
+
+
+def paths(elf: str | os.PathLike | None = None, baud: int | None = None) -> SimPaths:
     source = find_source()
-    return SimPaths(source=source,
-                    elf=Path(elf).resolve() if elf else source / "firmware" / "build" / "rovi.elf",
+    variant = _variant(baud)
+    default = source / "firmware" / "build" / (f"rovi-{variant}.elf" if variant else "rovi.elf")
+    return SimPaths(source=source, elf=Path(elf).resolve() if elf else default,
                     harness=source / "firmware" / "sim" / "rovi-sim")
 
 
@@ -89,11 +98,12 @@ def _make(directory: Path, *targets: str) -> None:
         raise SimUnavailable(f"make -C {directory} {' '.join(targets)} failed (exit {proc.returncode})")
 
 
-def ensure_built(elf: str | os.PathLike | None = None, rebuild: bool = False) -> SimPaths:
-    """Build the ELF (unless one is given) and the harness if missing; returns their paths."""
-    p = paths(elf)
+def ensure_built(elf: str | os.PathLike | None = None, rebuild: bool = False, baud: int | None = None) -> SimPaths:
+    """Build the ELF for this baud (unless one is given) and the harness if missing."""
+    p = paths(elf, baud)
     if elf is None and (rebuild or not p.elf.is_file()):
-        _make(p.firmware_dir, "elf")
+        variant = _variant(baud)
+        _make(p.firmware_dir, "elf", *([f"BAUD={variant}"] if variant else []))
     if rebuild or not p.harness.is_file():
         _make(p.sim_dir)
     if not p.elf.is_file():

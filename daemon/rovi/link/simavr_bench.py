@@ -2,7 +2,7 @@
 
 * flash and static RAM of the ELF (avr-size, the same sums as firmware/tools/budget.sh);
 * ping RTT p50/p99 through the harness with the UART throttled to each baud (wire-true
-  byte times both ways; the firmware's own UART runs at its compiled 1 000 000 baud);
+  byte times both ways) and the firmware built for that baud (``build/rovi-N.elf``);
 * link utilisation for 100 Hz SET_MOTORS + 50 Hz ENCODERS at 115200, computed from the
   frame sizes and measured from the bytes the harness moved in simulated time;
 * the longest ``loop()`` iteration, from STATUS ``loop_max_us`` under full telemetry (x16
@@ -121,10 +121,10 @@ def utilisation_measured(baud: int, seconds: float, loop_max: list[int]) -> dict
                            status_period_ms=0)
         try:
             _track_loop_max(robot, 0.3, loop_max, drive=True)
-            before = proc.state()
+            before, wall0 = proc.state(), time.monotonic()
             retransmits = robot.stats.retransmits
             _track_loop_max(robot, seconds, loop_max, drive=True)
-            after = proc.state()
+            after, wall1 = proc.state(), time.monotonic()
             retransmits = robot.stats.retransmits - retransmits
         finally:
             robot.close()
@@ -138,6 +138,8 @@ def utilisation_measured(baud: int, seconds: float, loop_max: list[int]) -> dict
         "util_host_to_mcu_measured": round(rx / sim_s / byte_s, 4),
         "util_mcu_to_host_measured": round(tx / sim_s / byte_s, 4),
         "util_measured_sim_s": round(sim_s, 3),
+        # Pacing check: simulated time per wall time (1.0 = real time; includes pipe latency).
+        "sim_speed": round(sim_s / (wall1 - wall0), 3),
         "util_retransmits": retransmits,
     }
 
@@ -147,7 +149,10 @@ def run(args) -> dict:
     pings = getattr(args, "frames", None) or 300
     seconds = getattr(args, "seconds", None) or 3.0
     paths = simavr.ensure_built()
-    figures: dict = {"elf": str(paths.elf), "backend": "firmware ELF in simavr (rovi sim), UART throttled"}
+    for baud in set(bauds) | {UTILISATION_BAUD}:
+        simavr.ensure_built(baud=baud)  # build variants before anything is timed
+    figures: dict = {"elf": str(paths.elf), "backend": "firmware ELF in simavr (rovi sim), UART throttled",
+                     "elf_per_baud": {str(b): simavr.paths(baud=b).elf.name for b in sorted(set(bauds))}}
     figures.update(size_figures(paths.elf))
     loop_max = [0]
     for baud in bauds:
