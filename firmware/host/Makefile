@@ -29,12 +29,13 @@ build/fuzz_link: fuzz_link.cpp fake_hal.cpp $(CORE) $(HEADERS)
 	@mkdir -p build
 	$(CLANGXX) -std=c++11 -O1 -g $(WARN) -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -I../rovi -I. -o $@ fuzz_link.cpp fake_hal.cpp $(CORE)
 
+# Each run logs to its own file, so two runs at once (two checkouts' worth of make) never mix.
 fuzz: $(FUZZERS:%=build/fuzz_%)
 	@for t in $(FUZZERS); do \
-	  mkdir -p build/corpus-$$t; \
+	  mkdir -p build/corpus-$$t; log=build/fuzz_$$t.$$$$.log; \
 	  ./build/fuzz_$$t -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 -max_len=512 \
-	    build/corpus-$$t corpus/$$t >build/fuzz_$$t.log 2>&1 || { tail -60 build/fuzz_$$t.log; echo "fuzz $$t: FAILED"; exit 1; }; \
-	  runs=$$(sed -n 's/^stat::number_of_executed_units: *//p' build/fuzz_$$t.log); \
+	    build/corpus-$$t corpus/$$t >$$log 2>&1 || { tail -60 $$log; echo "fuzz $$t: FAILED (log $$log)"; exit 1; }; \
+	  runs=$$(sed -n 's/^stat::number_of_executed_units: *//p' $$log | tail -1); rm -f $$log; \
 	  seeds=$$(ls corpus/$$t | wc -l); found=$$(ls build/corpus-$$t | wc -l); \
 	  echo "fuzz $$t: $$runs executions in $(FUZZ_SECONDS) s, no crash; corpus $$seeds seeds in repo + $$found in build/corpus-$$t"; \
 	done
