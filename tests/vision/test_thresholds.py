@@ -132,3 +132,11 @@ def test_missing_thresholds_file_and_bad_parameters(tmp_path):
     assert problems[1] == "robot.yaml:5: detectors.shapes.min_area: expected a number, got 'lots'"
     assert problems[2].startswith("robot.yaml:8: detectors.circles.colours: unknown parameter (known: thresholds, colors")
     assert len(problems) == 3
+
+
+def test_colour_problems_are_listed_with_other_parameter_problems():
+    src = parse_text("detectors:\n  color:\n    colors: [red, purple]\n    blur: 4\n", "robot.yaml")
+    with pytest.raises(ConfigError) as err:
+        build_detectors(src.data["detectors"], src.locate)
+    assert err.value.problems[0] == "robot.yaml:4: detectors.color.blur: must be 0 or an odd kernel size, not 4"
+    assert err.value.problems[1].startswith("robot.yaml:3: detectors.color.colors: purple not in ")

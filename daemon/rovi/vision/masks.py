@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import threading
+import types
 import weakref
 from collections import deque
 from dataclasses import dataclass
@@ -262,8 +263,23 @@ class ColorBased(Detector):
 
     @classmethod
     def from_config(cls, values, locate=None, path: tuple[str, ...] = ()):
-        params = params_from_dict(cls.Params, values, locate=locate, path=path)
+        try:
+            params = params_from_dict(cls.Params, values, locate=locate, path=path)
+        except ConfigError as exc:
+            raise ConfigError(exc.problems + cls._colour_problems(values, locate, path)) from None
         return cls(params, cls.select(params, locate, path))
+
+    @classmethod
+    def _colour_problems(cls, values, locate, path: tuple[str, ...]) -> list[str]:
+        """The thresholds and colour problems too, when other parameters already failed."""
+        raw = types.SimpleNamespace(**{**vars(cls.Params()), **values})
+        try:
+            cls.select(raw, locate, path)
+        except ConfigError as exc:
+            return exc.problems
+        except (TypeError, ValueError, AttributeError):
+            pass  # the values are too broken to look colours up; their own problems are listed
+        return []
 
     def setup(self, ranges: tuple[ColorRange, ...] | None) -> None:
         raise NotImplementedError
