@@ -51,11 +51,12 @@ def test_centres_within_two_pixels_at_640x480(gain):
     assert worst <= 2.0
 
 
-def test_full_size_processing_and_hsv_thresholds():
-    detector = ColorDetector(ColorDetector.Params(thresholds="robotway.yaml", size=[], min_area=100))
-    frame, truth = scene.render(random_scene(np.random.default_rng(1), noise=3), (640, 480), 1)
+@pytest.mark.parametrize("file, colors", [("robotway.yaml", ["red", "green", "blue"]), ("manchester.yaml", ["red", "green"])])
+def test_full_size_processing_and_hsv_thresholds(file, colors):
+    detector = ColorDetector(ColorDetector.Params(thresholds=file, colors=colors, space="hsv", size=[], min_area=100))
+    frame, truth = scene.render(random_scene(np.random.default_rng(1), colors, noise=3), (640, 480), 1)
     found = blobs(detector.detect(frame))
-    assert sorted(b.color for b in found) == ["blue", "green", "red"]
+    assert sorted(b.color for b in found) == sorted(colors)
     for t in truth:
         b = next(b for b in found if b.color == t.label)
         assert math.dist(b.center, t.center) <= 1.0
