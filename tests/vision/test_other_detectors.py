@@ -112,3 +112,15 @@ def test_the_example_file_builds_every_detector_it_lists_with_the_defaults():
     assert [d.name for d in built] == list(src.data["detectors"])
     for detector in built:
         assert detector.params == type(detector).Params(), detector.name
+
+
+def test_prepare_builds_the_lookup_tables_before_the_first_frame():
+    from rovi.vision.thresholds import ColorRange
+
+    unique = ColorRange("only-here", "lab", (1, 2, 3), (250, 251, 252))  # no other test's table covers it
+    detector = REGISTRY["watershed"](REGISTRY["watershed"].Params(color="only-here"), (unique,))
+    assert detector.classifier._table is None
+    detector.prepare()
+    assert detector.classifier._table is not None
+    for name in ("corners", "traffic_light"):
+        build_detectors({name: {}})[0].prepare()  # nothing to build: a no-op

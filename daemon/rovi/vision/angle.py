@@ -62,6 +62,7 @@ class AngleDetector(masks.ColorBased):
     def setup(self, ranges) -> None:
         p = self.params
         self.blobs = blob_detector(ranges, p.size, p.blur, p.open, p.min_area)
+        self.classifier = self.blobs.classifier
 
     def detect(self, frame: np.ndarray) -> list[AngleDetection]:
         first, second = self.params.colors

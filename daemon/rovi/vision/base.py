@@ -89,6 +89,11 @@ class Detector:
         """Build from a config mapping. Override when a parameter needs loading (thresholds files)."""
         return cls(params_from_dict(cls.Params, values, locate=locate, path=path))
 
+    def prepare(self) -> None:
+        """Do the one-off work (lookup tables) now rather than on the first frame. Building
+        from config leaves it out so that ``rovi check`` stays quick; a daemon calls this at
+        start-up so the first frame is not late."""
+
     def detect(self, frame: np.ndarray) -> list[Detection]:
         raise NotImplementedError
 

@@ -82,7 +82,7 @@ class LineDetector(masks.ColorBased):
         return None if params.pick is not None else super().select(params, locate, path)
 
     def setup(self, ranges) -> None:
-        self.classifier: masks.ColorClassifier | None = masks.ColorClassifier(ranges) if ranges else None
+        self.classifier = masks.ColorClassifier(ranges) if ranges else None
 
     def pick_color(self, frame: np.ndarray, x: float, y: float) -> thresholds.ColorRange:
         """Follow the colour at pixel (x, y) of ``frame`` from now on; returns the new range."""

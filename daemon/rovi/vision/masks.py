@@ -124,6 +124,10 @@ class ColorClassifier:
     def table(self) -> np.ndarray:
         return self._load()
 
+    def prepare(self) -> None:
+        """Build (or find) the lookup table now."""
+        self._load()
+
     def bit(self, name: str) -> int:
         """The value of colour ``name``'s bit in ``bits`` images."""
         self._load()
@@ -244,10 +248,11 @@ class ColorBased(Detector):
     ``color`` when ``colors_key`` says so) and an optional ``space`` parameter.
 
     The ranges are resolved once, in ``from_config`` with config locations for its errors,
-    and handed to ``setup``.
+    and handed to ``setup``, which sets ``classifier``.
     """
 
     colors_key: ClassVar[str] = "colors"
+    classifier: ColorClassifier | None = None
 
     def __init__(self, params=None, ranges: tuple[ColorRange, ...] | None = None):
         super().__init__(params)
@@ -283,3 +288,7 @@ class ColorBased(Detector):
 
     def setup(self, ranges: tuple[ColorRange, ...] | None) -> None:
         raise NotImplementedError
+
+    def prepare(self) -> None:
+        if self.classifier is not None:
+            self.classifier.prepare()

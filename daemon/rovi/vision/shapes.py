@@ -81,6 +81,7 @@ class ShapesDetector(masks.ColorBased):
     def setup(self, ranges) -> None:
         p = self.params
         self.masks = masks.ColorMasks(ranges, masks.check_size(p.size, ""), p.blur, p.open)
+        self.classifier = self.masks.classifier
 
     def detect(self, frame: np.ndarray) -> list[ShapeDetection]:
         p = self.params

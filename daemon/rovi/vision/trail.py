@@ -72,6 +72,7 @@ class TrailDetector(masks.ColorBased):
     def setup(self, ranges) -> None:
         p = self.params
         self.blobs = blob_detector(ranges, p.size, p.blur, p.open, p.min_area)
+        self.classifier = self.blobs.classifier
         self.history: deque[tuple[float, float, float]] = deque(maxlen=p.max_points)
 
     def detect(self, frame: np.ndarray) -> list[TrailDetection]:

@@ -66,6 +66,7 @@ class WatershedDetector(masks.ColorBased):
     def setup(self, ranges) -> None:
         p = self.params
         self.masks = masks.ColorMasks(ranges, masks.check_size(p.size, ""), p.blur, p.open)
+        self.classifier = self.masks.classifier
 
     def detect(self, frame: np.ndarray) -> list[WatershedDetection]:
         p = self.params
