@@ -17,7 +17,7 @@ detectors:
     open: 3                    # erode then dilate, removes specks; 0 = off
     close: 0                   # dilate then erode, fills pinholes; 0 = off
     min_area: 200              # blobs must be larger (the seed's 50 at 320x240)
-    max_blobs: 8               # per colour, largest first
+    max_blobs: 8               # per colour, largest first; 0 = all
     track_gate: 100            # px: a blob continues the nearest track within this distance
     track_forget: 10           # frames a track survives unseen
     vote_frames: 3             # majority vote of the dominant colour over N frames, 0 = off

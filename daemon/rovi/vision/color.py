@@ -11,7 +11,7 @@ Config (``detectors.color``), defaults are the Hiwonder seed's::
       open: 3                  # erode then dilate (px, square), removes specks; 0 = off
       close: 0                 # dilate then erode, fills pinholes; 0 = off
       min_area: 200            # full-frame px^2: blobs must be larger (seed: 50 at 320x240)
-      max_blobs: 8             # per colour, largest first
+      max_blobs: 8             # per colour, largest first; 0 = all
       track_gate: 100          # px: a blob continues the nearest track within this distance
       track_forget: 10         # frames a track survives unseen
       vote_frames: 3           # majority vote over the dominant colour of the last N frames
