@@ -66,6 +66,7 @@ def seed_line(image: np.ndarray, lo: tuple[int, ...], hi: tuple[int, ...]) -> fl
 
     Kept as written, quirks included: ``w`` is widened by 200 px before the centre is taken,
     and the weighted sum is divided by all weights (1.0) whether or not a strip saw the line.
+    The seed's frames were RGB (``COLOR_RGB2LAB``); ours are BGR, hence ``COLOR_BGR2LAB``.
     """
     centroid_sum = 0
     h, w = image.shape[:2]
