@@ -3,7 +3,8 @@
 BOARD_TAG    = mega
 BOARD_SUB    = atmega2560
 ARDUINO_DIR  = /usr/share/arduino
-ARDUINO_LIBS = Wire
+# No libraries: the TWI master (i2c.cpp) and the servo timer are the sketch's own.
+ARDUINO_LIBS =
 TARGET       = rovi
 OBJDIR      ?= ../build/avr
 # Debian's gcc-avr 5.4 lacks DECIMAL_DIG, which the core's WString.cpp needs.

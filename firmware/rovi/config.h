@@ -47,11 +47,15 @@
 // ---- Buzzer: tone() on Timer2 cannot go below this frequency.
 #define BUZZER_MIN_HZ 31
 
-// ---- Sonar on I2C.
+// ---- Sonar on I2C (our interrupt-driven TWI master, i2c.cpp: the loop never waits on it).
 #define SONAR_POLL_MS 50
 #define SONAR_I2C_CLOCK_HZ 100000UL
-// Bus timeout per Wire operation: a stuck bus or sensor costs at most this per poll.
-#define SONAR_I2C_TIMEOUT_US 2000UL
+// A transfer not finished after this is abandoned as TIMEOUT (the longest, the 15-byte
+// SONAR_RGB write, takes 1.4 ms at 100 kHz).
+#define SONAR_I2C_TIMEOUT_US 5000UL
+// Largest transfers: register pointer + the 13 RGB registers; the 2-byte distance.
+#define I2C_MAX_WRITE 14
+#define I2C_MAX_READ 2
 
 // ---- Watchdog: a loop stuck this long resets the board (boots into shutdown WATCHDOG).
 #define WATCHDOG_TIMEOUT WDTO_250MS

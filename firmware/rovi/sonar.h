@@ -2,8 +2,8 @@
 #pragma once
 #include <stdint.h>
 
-// Starts the bus and probes the sensor once; true when it answered.
+// Starts the bus and probes the sensor once (bounded by the bus timeout); true when it answered.
 bool sonar_begin();
-// One bus step per call when due: a register-pointer write and a read in separate loop
-// iterations, so the loop never waits for a whole transaction.
+// Steps the poll: starts a transfer when one is due and collects the outcome of the running
+// one. Never waits for the bus.
 void sonar_update(uint32_t now_ms);

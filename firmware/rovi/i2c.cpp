@@ -1,0 +1,100 @@
+// i2c.cpp: TWI master driven by its interrupt (see i2c.h). The ISR steps through START,
+// address, data and STOP and sets the outcome; i2c_poll() in loop() reads it and gives up on a
+// transfer that stopped making progress, resetting the TWI so the next one starts clean.
+#include <Arduino.h>
+#include <util/twi.h>
+#include "config.h"
+#include "i2c.h"
+
+static volatile uint8_t buf[I2C_MAX_WRITE > I2C_MAX_READ ? I2C_MAX_WRITE : I2C_MAX_READ];
+static volatile uint8_t sla;        // address << 1 | R/W
+static volatile uint8_t count;      // bytes to write or read
+static volatile uint8_t pos;
+static volatile I2cResult result = I2C_DONE;
+static uint32_t started_us;
+
+#define TWCR_GO (_BV(TWINT) | _BV(TWEN) | _BV(TWIE))
+
+static void finish(I2cResult r, bool stop) {
+  result = r;
+  TWCR = stop ? (uint8_t)(_BV(TWINT) | _BV(TWEN) | _BV(TWSTO)) : (uint8_t)(_BV(TWINT) | _BV(TWEN));
+}
+
+ISR(TWI_vect) {
+  switch (TW_STATUS) {
+    case TW_START:
+    case TW_REP_START:
+      TWDR = sla;
+      TWCR = TWCR_GO;
+      break;
+    case TW_MT_SLA_ACK:
+    case TW_MT_DATA_ACK:
+      if (pos < count) {
+        TWDR = buf[pos++];
+        TWCR = TWCR_GO;
+      } else {
+        finish(I2C_DONE, true);
+      }
+      break;
+    case TW_MR_DATA_ACK:
+      buf[pos++] = TWDR;
+      // fall through: ask for the next byte, acknowledging all but the last
+    case TW_MR_SLA_ACK:
+      TWCR = (pos + 1 < count) ? (uint8_t)(TWCR_GO | _BV(TWEA)) : (uint8_t)TWCR_GO;
+      break;
+    case TW_MR_DATA_NACK:
+      buf[pos++] = TWDR;
+      finish(I2C_DONE, true);
+      break;
+    case TW_MT_SLA_NACK:
+    case TW_MR_SLA_NACK:
+    case TW_MT_DATA_NACK:
+      finish(I2C_NACK, true);
+      break;
+    case TW_MT_ARB_LOST:
+      finish(I2C_ERROR, false);
+      break;
+    default:  // bus error
+      finish(I2C_ERROR, true);
+      break;
+  }
+}
+
+void i2c_begin(uint32_t clock_hz) {
+  // Internal pull-ups as the core's Wire does; the sonar board has its own as well.
+  digitalWrite(SDA, HIGH);
+  digitalWrite(SCL, HIGH);
+  TWSR = 0;
+  TWBR = (uint8_t)((F_CPU / clock_hz - 16) / 2);
+  TWCR = _BV(TWEN);
+  result = I2C_DONE;
+}
+
+bool i2c_start(uint8_t address, const uint8_t* data, uint8_t n, uint8_t read) {
+  // A STOP still being sent also counts as busy: TWSTO clears once it is on the bus.
+  if (result == I2C_BUSY || (TWCR & _BV(TWSTO))) return false;
+  if (n > I2C_MAX_WRITE || read > I2C_MAX_READ || (n == 0 && read == 0)) return false;
+  for (uint8_t i = 0; i < n; i++) buf[i] = data[i];
+  sla = (uint8_t)((address << 1) | (n ? TW_WRITE : TW_READ));
+  count = n ? n : read;
+  pos = 0;
+  result = I2C_BUSY;
+  started_us = micros();
+  TWCR = (uint8_t)(TWCR_GO | _BV(TWSTA));
+  return true;
+}
+
+I2cResult i2c_poll(uint32_t timeout_us) {
+  I2cResult r = result;
+  if (r != I2C_BUSY || micros() - started_us < timeout_us) return r;
+  // Stuck: switch the TWI off and on, which releases SDA/SCL and drops the transfer.
+  uint8_t sreg = SREG;
+  cli();
+  TWCR = 0;
+  TWCR = _BV(TWEN);
+  result = I2C_TIMEOUT;
+  SREG = sreg;
+  return I2C_TIMEOUT;
+}
+
+const uint8_t* i2c_data() { return (const uint8_t*)buf; }
