@@ -14,7 +14,8 @@
 #define REG_RGB_MODE 0x02
 #define RGB_REGS 13  // 0x02 mode, 0x03..0x08 two pixels, 0x09..0x0E breathing cycles
 
-enum Step : uint8_t { STEP_IDLE, STEP_SELECT, STEP_READ, STEP_RGB };
+// STEP_WANT_READ: the pointer is written; the read starts as soon as the STOP is on the bus.
+enum Step : uint8_t { STEP_IDLE, STEP_SELECT, STEP_WANT_READ, STEP_READ, STEP_RGB };
 
 static uint8_t rgb_regs[RGB_REGS];
 static bool rgb_pending;
@@ -64,6 +65,10 @@ void sonar_set_rgb(const uint8_t* regs) {
 }
 
 void sonar_update(uint32_t now) {
+  if (step == STEP_WANT_READ) {
+    if (i2c_start(SONAR_I2C_ADDRESS, 0, 0, 2)) step = STEP_READ;
+    return;
+  }
   if (step != STEP_IDLE) {
     I2cResult r = i2c_poll(SONAR_I2C_TIMEOUT_US);
     if (r == I2C_BUSY) return;
@@ -74,7 +79,7 @@ void sonar_update(uint32_t now) {
       return;
     }
     if (done == STEP_SELECT) {
-      if (i2c_start(SONAR_I2C_ADDRESS, 0, 0, 2)) step = STEP_READ;
+      step = STEP_WANT_READ;
       return;
     }
     if (done == STEP_READ) {
