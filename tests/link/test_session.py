@@ -192,3 +192,16 @@ def test_stalled_application_lets_the_deadman_stop_the_robot(emulator, robot_on)
     assert wait_until(lambda: emulator.state()["motors"][:2] == [0, 0], 1.5)
     assert robot.state == "up"  # the link itself stays up (idle pings)
     assert emulator.state()["deadman_trips"] == 1
+
+
+def test_reset_with_lost_announcement_is_detected_from_no_session(emulator, robot_on):
+    robot = robot_on(emulator)
+    events = []
+    robot.add_listener(lambda event, detail: events.append(event))
+    emulator.command({"cmd": "faults", "drop_out": 1.0})
+    emulator.command({"cmd": "reset"})  # its boot IDENTIFY is lost
+    emulator.command({"cmd": "faults", "drop_out": 0.0})
+    robot.set_motors([60, 60])  # answered NO_SESSION: the host must notice and handshake again
+    assert wait_until(lambda: "mcu_reset" in events and robot.state == "up", 3)
+    assert robot.wait_acked(robot.set_motors([60, 60]), 1) == m.Result.OK
+    assert wait_until(lambda: emulator.state()["motors"][:2] == [60, 60], 1)

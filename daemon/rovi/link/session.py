@@ -381,6 +381,19 @@ class Session:
         with self._lock:
             if self.state != UP:
                 return
+            if isinstance(msg, m.Ack) and msg.result == m.Result.NO_SESSION:
+                # The MCU rebooted and its boot IDENTIFY was lost: its seq (0) acks nothing.
+                self.stats.mcu_resets += 1
+                self._begin_handshake(deadline=None)
+                detail = "MCU has no session (reset, announcement lost); handshaking again"
+            else:
+                detail = ""
+        if detail:
+            self._emit("mcu_reset", detail)
+            return
+        with self._lock:
+            if self.state != UP:
+                return
             self._on_cumulative_ack(frame.seq, now)
             if isinstance(msg, m.Ack):
                 self._on_ack(msg, now)
