@@ -126,11 +126,7 @@ def test_sonar_rgb_lands_in_the_sensor_registers(backend, robot_on):
         "mode": 1, "rgb1": [1, 2, 3], "rgb2": [4, 5, 6], "cycles": [7, 8, 9, 10, 11, 12]}, 1)
 
 
-def test_absent_sonar_reports_an_error_and_the_loop_keeps_running(backend, robot_on, request):
-    if backend.kind == "emulator":
-        # strict: once the emulator sends the ERROR like the firmware, drop this mark.
-        request.applymarker(pytest.mark.xfail(strict=True, reason="emulator sends no ERROR SONAR_FAULT "
-                                              "when the sonar goes ABSENT (the firmware does)"))
+def test_absent_sonar_reports_an_error_and_the_loop_keeps_running(backend, robot_on):
     robot = robot_on(backend)
     assert wait_until(lambda: robot.sonar and robot.sonar.msg.status == m.SonarStatus.OK, 1)
     backend.command({"cmd": "sonar", "present": False})
@@ -144,6 +140,36 @@ def test_absent_sonar_reports_an_error_and_the_loop_keeps_running(backend, robot
     assert robot.status.msg.loop_max_us < 5000
     backend.command({"cmd": "sonar", "present": True})
     assert wait_until(lambda: robot.sonar.msg.status == m.SonarStatus.OK, 1)
+
+
+def test_corruption_both_ways_every_command_runs_once_and_nothing_corrupted_runs(backend, robot_on):
+    robot = robot_on(backend)
+    backend.command({"cmd": "faults", "corrupt_in": 0.01, "corrupt_out": 0.01, "seed": 7})
+    beeps = backend.state()["buzzer"]["beeps"]
+    commanded, seen = {(0, 0)}, set()
+    def sounded(n):
+        state = backend.state()
+        seen.add(tuple(state["motors"][:2]))
+        return state["buzzer"]["beeps"] - beeps >= n and not state["buzzer"]["on"]
+
+    for i in range(30):
+        value = 40 + 5 * i
+        commanded.add((value, -value))
+        robot.set_motors([value, -value])
+        robot.beep(1000 + 50 * i, 15, 0, 1)
+        # Lost or corrupted frames are retransmitted until they run; a retransmit of a frame
+        # that did run is answered DUPLICATE and not run again. Each beep must be heard (and
+        # over) before the next, or two would sound as one.
+        assert wait_until(lambda: sounded(i + 1), 2)
+    backend.command({"cmd": "faults", "corrupt_in": 0.0, "corrupt_out": 0.0})
+    assert wait_until(lambda: not robot.session._pending, 2)
+    time.sleep(0.1)
+    assert backend.state()["buzzer"]["beeps"] - beeps == 30  # none lost, none twice
+    # No corrupted setpoint ever reached the pins (channel by channel: the firmware writes
+    # the bridges one after another, microseconds apart, and a sample can fall between).
+    assert {a for a, _ in seen} <= {a for a, _ in commanded}
+    assert {b for _, b in seen} <= {b for _, b in commanded}
+    assert robot.stats.retransmits > 0 or robot.stats.decoder.errors > 0  # corruption really happened
 
 
 def test_deadman_stops_the_motors_within_timeout_plus_one_pid_period(backend, robot_on):

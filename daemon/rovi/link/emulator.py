@@ -24,6 +24,7 @@ from rovi.link.framing import FrameDecoder, encode_frame
 LOOP_S = 0.001  # model step; the firmware's loop is faster, 1 ms is enough for the host's timers
 MOTOR_TAU_S = 0.08  # first-order time constant of wheel speed
 MAX_TICKS_PER_S = 1500.0  # wheel speed at PWM 255
+ERROR_INTERVAL_S = 0.1  # the firmware's LINK_ERROR_INTERVAL_MS
 WATCHDOG_S = 0.5  # the firmware's watchdog timeout: a hung loop is reset after this long
 BOARD = "emulator"
 FW_VERSION = (0, 1, 0)
@@ -128,6 +129,10 @@ class Emulator:
         self._reset_cause = m.ResetCause.POWER_ON
         self._last_step = 0.0
         self._hang_until = 0.0
+        self._rx_last = 0.0
+        self._motor_changed = [0.0] * motors
+        self._sonar_status = m.SonarStatus.OK if sonar else m.SonarStatus.ABSENT
+        self._error_sent: dict[int, float] = {}
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -201,11 +206,24 @@ class Emulator:
                 "rgb": [list(c) for c in self.rgb],
                 "sonar_mm": self.sonar_mm,
                 "sonar_present": self.sonar_present,
+                "sonar_rgb": self._sonar_rgb_state(),
                 "resets": self.resets,
+                "rx_last_ms": self._ms(self._rx_last),
+                "motors_changed_ms": [self._ms(t) for t in self._motor_changed],
                 "shutdown_reason": int(self.fw.shutdown),
                 "deadman_trips": self.fw.counters["deadman_trips"],
                 "counters": dict(self.fw.counters),
             }
+
+    def _ms(self, t: float) -> float:
+        return round((t - self._t0) * 1000, 3) if t else 0.0
+
+    def _sonar_rgb_state(self) -> dict:
+        s = self.sonar_rgb
+        if s is None:
+            return {"mode": 0, "rgb1": [0, 0, 0], "rgb2": [0, 0, 0], "cycles": [0] * 6}
+        return {"mode": s.mode, "rgb1": [s.r1, s.g1, s.b1], "rgb2": [s.r2, s.g2, s.b2],
+                "cycles": [s.cycle_r1, s.cycle_g1, s.cycle_b1, s.cycle_r2, s.cycle_g2, s.cycle_b2]}
 
     # ------------------------------------------------------------------ assertion helpers
 
@@ -283,8 +301,15 @@ class Emulator:
     def _iteration(self, data: bytes, now: float) -> None:
         before = self._decoder.stats
         bad_crc, bad_frame = before.bad_crc, before.bad_cobs + before.bad_length + before.unknown_id + before.oversize
+        unknown, bad_length = before.unknown_id, before.bad_length
         frames = self._decoder.feed(data)
         st = self._decoder.stats
+        if data:
+            self._rx_last = now
+        if st.unknown_id != unknown:
+            self._send_error(m.ErrorCode.UNKNOWN_MESSAGE, self._decoder.last_rejected_id, now)
+        if st.bad_length != bad_length:
+            self._send_error(m.ErrorCode.BAD_LENGTH, self._decoder.last_rejected_id, now)
         c = self.fw.counters
         c["bad_crc"] = min(0xFFFF, c["bad_crc"] + st.bad_crc - bad_crc)
         c["bad_frame"] = min(0xFFFF, c["bad_frame"] + st.bad_cobs + st.bad_length + st.unknown_id + st.oversize - bad_frame)
@@ -294,6 +319,7 @@ class Emulator:
             result = self._dispatch(frame, now)
             if result is not None:
                 acks.append(m.Ack(cmd_seq=frame.seq, result=result))
+        self._check_sonar(now)
         telemetry = self._telemetry(now)
         for ack in acks:
             if ack.result != m.Result.OK or not telemetry:
@@ -426,6 +452,15 @@ class Emulator:
         if latch:
             self.fw.shutdown = m.ShutdownReason.HOST_ESTOP
 
+    def _check_sonar(self, now: float) -> None:
+        status = m.SonarStatus.ABSENT if not self.sonar_present else (
+            m.SonarStatus.OK if 0 <= self.sonar_mm <= m.SONAR_MAX_MM else m.SonarStatus.OUT_OF_RANGE)
+        if status != self._sonar_status:
+            # ABSENT is a fault of the bus; OUT_OF_RANGE is a reading, not a fault.
+            if status == m.SonarStatus.ABSENT:
+                self._send_error(m.ErrorCode.SONAR_FAULT, 1, now)
+            self._sonar_status = status
+
     def _deadman(self, now: float) -> None:
         fw = self.fw
         if fw.session and not fw.deadman_stopped and now - fw.last_valid_rx > fw.link_timeout_s:
@@ -539,7 +574,21 @@ class Emulator:
     def _log_motors(self) -> None:
         pwm = tuple(w.pwm for w in self.wheels)
         if not self.motor_log or self.motor_log[-1][1] != pwm:
-            self.motor_log.append((time.monotonic(), pwm))
+            now = time.monotonic()
+            previous = self.motor_log[-1][1] if self.motor_log else (0,) * len(pwm)
+            for i, (a, b) in enumerate(zip(previous, pwm)):
+                if a != b:
+                    self._motor_changed[i] = now
+            self.motor_log.append((now, pwm))
+            if len(self.motor_log) > 20000:
+                del self.motor_log[:10000]
+
+    def _send_error(self, code: int, detail: int, now: float) -> None:
+        """ERROR, at most one per code per ERROR_INTERVAL_S (as the firmware rate-limits them)."""
+        if not self.fw.session or now - self._error_sent.get(code, -1.0) < ERROR_INTERVAL_S:
+            return
+        self._error_sent[code] = now
+        self._send(m.Error(code=code, detail=detail & 0xFFFF))
 
     def _bump(self, counter: str) -> None:
         self.fw.counters[counter] = min(0xFFFF, self.fw.counters[counter] + 1)

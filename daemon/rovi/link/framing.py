@@ -118,6 +118,7 @@ class FrameDecoder:
         self._buf = bytearray()
         self._overflow = False
         self._accept = accept
+        self.last_rejected_id = 0  # id of the last frame dropped as unknown or of bad length
 
     def feed(self, data: bytes) -> list[Frame]:
         frames: list[Frame] = []
@@ -148,6 +149,7 @@ class FrameDecoder:
             return None
         cls = m.MESSAGES.get(raw[0])
         if cls is None or (self._accept is not None and cls.DIR != self._accept):
+            self.last_rejected_id = raw[0]
             self.stats.unknown_id += 1
             return None
         crc = crc16(raw[:-2] + bytes((cls.CRC_EXTRA,)))
@@ -157,6 +159,7 @@ class FrameDecoder:
         try:
             msg = cls.decode(raw[2:-2])
         except ValueError:
+            self.last_rejected_id = raw[0]
             self.stats.bad_length += 1
             return None
         self.stats.frames += 1
