@@ -12,6 +12,7 @@ static volatile uint8_t count;      // bytes to write or read
 static volatile uint8_t pos;
 static volatile I2cResult result = I2C_DONE;
 static uint32_t started_us;
+static uint32_t timeout;
 
 #define TWCR_GO (_BV(TWINT) | _BV(TWEN) | _BV(TWIE))
 
@@ -60,7 +61,14 @@ ISR(TWI_vect) {
   }
 }
 
-void i2c_begin(uint32_t clock_hz) {
+static void reset_twi() {
+  // Switching the TWI off and on releases SDA/SCL and drops whatever it was doing.
+  TWCR = 0;
+  TWCR = _BV(TWEN);
+}
+
+void i2c_begin(uint32_t clock_hz, uint32_t timeout_us) {
+  timeout = timeout_us;
   // Internal pull-ups as the core's Wire does; the sonar board has its own as well.
   digitalWrite(SDA, HIGH);
   digitalWrite(SCL, HIGH);
@@ -71,8 +79,13 @@ void i2c_begin(uint32_t clock_hz) {
 }
 
 bool i2c_start(uint8_t address, const uint8_t* data, uint8_t n, uint8_t read) {
-  // A STOP still being sent also counts as busy: TWSTO clears once it is on the bus.
-  if (result == I2C_BUSY || (TWCR & _BV(TWSTO))) return false;
+  if (result == I2C_BUSY) return false;
+  // A STOP still being sent also counts as busy (TWSTO clears once it is on the bus), unless
+  // it has hung for the whole timeout: then the bus is stuck and the TWI starts over.
+  if (TWCR & _BV(TWSTO)) {
+    if (micros() - started_us < timeout) return false;
+    reset_twi();
+  }
   if (n > I2C_MAX_WRITE || read > I2C_MAX_READ || (n == 0 && read == 0)) return false;
   for (uint8_t i = 0; i < n; i++) buf[i] = data[i];
   sla = (uint8_t)((address << 1) | (n ? TW_WRITE : TW_READ));
@@ -84,14 +97,12 @@ bool i2c_start(uint8_t address, const uint8_t* data, uint8_t n, uint8_t read) {
   return true;
 }
 
-I2cResult i2c_poll(uint32_t timeout_us) {
+I2cResult i2c_poll() {
   I2cResult r = result;
-  if (r != I2C_BUSY || micros() - started_us < timeout_us) return r;
-  // Stuck: switch the TWI off and on, which releases SDA/SCL and drops the transfer.
+  if (r != I2C_BUSY || micros() - started_us < timeout) return r;
   uint8_t sreg = SREG;
   cli();
-  TWCR = 0;
-  TWCR = _BV(TWEN);
+  reset_twi();
   result = I2C_TIMEOUT;
   SREG = sreg;
   return I2C_TIMEOUT;

@@ -44,11 +44,11 @@ static bool start_select() {
 }
 
 bool sonar_begin() {
-  i2c_begin(SONAR_I2C_CLOCK_HZ);
+  i2c_begin(SONAR_I2C_CLOCK_HZ, SONAR_I2C_TIMEOUT_US);
   I2cResult r = I2C_TIMEOUT;
   // Setup may wait: IDENTIFY has to say whether the sonar is there.
   if (start_select()) {
-    while ((r = i2c_poll(SONAR_I2C_TIMEOUT_US)) == I2C_BUSY) {
+    while ((r = i2c_poll()) == I2C_BUSY) {
     }
   }
   status = status_of(r);
@@ -70,7 +70,7 @@ void sonar_update(uint32_t now) {
     return;
   }
   if (step != STEP_IDLE) {
-    I2cResult r = i2c_poll(SONAR_I2C_TIMEOUT_US);
+    I2cResult r = i2c_poll();
     if (r == I2C_BUSY) return;
     Step done = step;
     step = STEP_IDLE;
