@@ -10,10 +10,33 @@
 #include "avr_uart.h"
 #include "link.h"
 
+// xorshift64*: reproducible faults without touching the C library's rand() state.
+static double link_random(link_t *l) {
+    l->rng ^= l->rng >> 12;
+    l->rng ^= l->rng << 25;
+    l->rng ^= l->rng >> 27;
+    return (double)((l->rng * 0x2545F4914F6CDD1DULL) >> 11) / 9007199254740992.0;
+}
+
+// Returns false when the byte is to be dropped; may flip one of its bits.
+static bool link_fault(link_t *l, uint8_t *byte, double drop, double corrupt) {
+    if (drop > 0 && link_random(l) < drop) {
+        l->faulted++;
+        return false;
+    }
+    if (corrupt > 0 && link_random(l) < corrupt) {
+        *byte ^= (uint8_t)(1u << (int)(link_random(l) * 8));
+        l->faulted++;
+    }
+    return true;
+}
+
 static void link_push_byte(link_t *l) {
     uint8_t byte = l->rxq[l->rx_head];
     l->rx_head = (l->rx_head + 1) % LINK_RXQ;
     l->rx_len--;
+    if (!link_fault(l, &byte, l->drop_in, l->corrupt_in))
+        return;
     l->rx_bytes++;
     l->last_rx_cycle = l->avr->cycle;
     avr_raise_irq(l->to_uart, byte);
@@ -38,6 +61,9 @@ static void link_from_uart(struct avr_irq_t *irq, uint32_t value, void *param) {
         l->tx_dropped++;
         return;
     }
+    uint8_t byte = (uint8_t)value;
+    if (!link_fault(l, &byte, l->drop_out, l->corrupt_out))
+        return;
     uint64_t at = l->avr->cycle;
     if (l->baud) {
         if (l->tx_free_at > at)
@@ -46,7 +72,7 @@ static void link_from_uart(struct avr_irq_t *irq, uint32_t value, void *param) {
         l->tx_free_at = at;
     }
     size_t i = (l->tx_head + l->tx_len) % LINK_TXQ;
-    l->txq[i] = (uint8_t)value;
+    l->txq[i] = byte;
     l->tx_at[i] = at;
     l->tx_len++;
 }
@@ -67,6 +93,7 @@ int link_open(link_t *l, avr_t *avr, uint32_t baud) {
     l->avr = avr;
     l->baud = baud;
     l->byte_cycles = baud ? (uint64_t)SIM_FREQ * 10 / baud : 0;
+    l->rng = 0x9E3779B97F4A7C15ULL;
     struct termios raw;
     memset(&raw, 0, sizeof raw);
     cfmakeraw(&raw);
@@ -138,7 +165,8 @@ void link_service(link_t *l) {
 void link_state_json(const link_t *l, jbuf_t *b) {
     jb_printf(b,
               "\"rx_last_ms\": %.3f, \"uart\": {\"rx_bytes\": %llu, \"tx_bytes\": %llu, \"tx_dropped\": %llu, "
-              "\"queued_rx\": %zu, \"queued_tx\": %zu, \"silent\": %s}",
+              "\"queued_rx\": %zu, \"queued_tx\": %zu, \"silent\": %s, \"faulted\": %llu}",
               cycles_ms(l->last_rx_cycle), (unsigned long long)l->rx_bytes, (unsigned long long)l->tx_bytes,
-              (unsigned long long)l->tx_dropped, l->rx_len, l->tx_len, l->silent ? "true" : "false");
+              (unsigned long long)l->tx_dropped, l->rx_len, l->tx_len, l->silent ? "true" : "false",
+              (unsigned long long)l->faulted);
 }

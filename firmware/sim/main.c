@@ -165,6 +165,15 @@ static bool json_bool(const char *s, const char *key, bool *out) {
     return true;
 }
 
+static bool json_double(const char *s, const char *key, double *out) {
+    const char *v = json_value(s, key);
+    if (!v)
+        return false;
+    char *end;
+    *out = strtod(v, &end);
+    return end != v;
+}
+
 static bool json_str(const char *s, const char *key, char *out, size_t n) {
     const char *v = json_value(s, key);
     if (!v || *v != '"')
@@ -260,6 +269,24 @@ static void handle_command(const char *line) {
         json_bool(line, "on", &on);
         g.link.silent = on;
         fprintf(g.out, "{\"ok\": true, \"silent\": %s}\n", on ? "true" : "false");
+    } else if (!strcmp(cmd, "faults")) {
+        static const char *keys[4] = {"drop_in", "corrupt_in", "drop_out", "corrupt_out"};
+        double *rates[4] = {&g.link.drop_in, &g.link.corrupt_in, &g.link.drop_out, &g.link.corrupt_out};
+        for (int i = 0; i < 4; i++) {
+            double v;
+            if (json_double(line, keys[i], &v)) {
+                if (v < 0 || v > 1) {
+                    reply_error("%s must be 0..1", keys[i]);
+                    return;
+                }
+                *rates[i] = v;
+            }
+        }
+        long seed;
+        if (json_int(line, "seed", &seed))
+            g.link.rng = (uint64_t)seed * 0x9E3779B97F4A7C15ULL | 1;
+        fprintf(g.out, "{\"ok\": true, \"drop_in\": %g, \"corrupt_in\": %g, \"drop_out\": %g, \"corrupt_out\": %g}\n",
+                g.link.drop_in, g.link.corrupt_in, g.link.drop_out, g.link.corrupt_out);
     } else if (!strcmp(cmd, "quit")) {
         fprintf(g.out, "{\"ok\": true}\n");
         stop_requested = 1;

@@ -9,6 +9,7 @@ static void meter_edge(struct avr_irq_t *irq, uint32_t value, void *param) {
         return;
     uint64_t now = m->avr->cycle;
     if (level) {
+        m->rises++;
         uint64_t quiet = now - m->last_edge;
         uint64_t limit = m->gap;
         if (m->period && 3 * m->period > limit)

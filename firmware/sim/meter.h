@@ -14,6 +14,7 @@ typedef struct {
     uint64_t period;       // latest rise-to-rise time, cycles (0 = not yet known)
     uint64_t gap;          // quiet time (cycles) that ends a burst of toggling
     uint32_t bursts;       // bursts started (a beep is one burst)
+    uint32_t rises;        // rising edges seen
     uint64_t burst_period; // period measured in the current/latest burst
 } meter_t;
 

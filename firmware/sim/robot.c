@@ -168,8 +168,8 @@ void robot_state_json(robot_t *r, jbuf_t *b) {
     bool on = bz->seen && bz->burst_period && now - bz->last_edge <= bz->gap;
     // Like the emulator: the frequency while sounding, 0 when silent.
     int freq = on ? (int)lround(SIM_FREQ / (double)bz->burst_period) : 0;
-    jb_printf(b, "], \"buzzer\": {\"freq_hz\": %d, \"on\": %s, \"beeps\": %u}", freq, on ? "true" : "false",
-              bz->bursts);
+    jb_printf(b, "], \"buzzer\": {\"freq_hz\": %d, \"on\": %s, \"beeps\": %u, \"edges\": %u}", freq,
+              on ? "true" : "false", bz->bursts, bz->rises);
     jb_printf(b, ", \"rgb\": [");
     for (int i = 0; i < RGB_COUNT; i++) {
         jb_printf(b, "%s[", i ? ", " : "");

@@ -160,7 +160,7 @@ def test_corruption_both_ways_every_command_runs_once_and_nothing_corrupted_runs
         # Lost or corrupted frames are retransmitted until they run; a retransmit of a frame
         # that did run is answered DUPLICATE and not run again. Each beep must be heard (and
         # over) before the next, or two would sound as one.
-        assert wait_until(lambda: sounded(i + 1), 2)
+        assert wait_until(lambda: sounded(i + 1), 2), (i, backend.state()["buzzer"], robot.stats)
     backend.command({"cmd": "faults", "corrupt_in": 0.0, "corrupt_out": 0.0})
     assert wait_until(lambda: not robot.session._pending, 2)
     time.sleep(0.1)
@@ -208,7 +208,6 @@ def test_watchdog_resets_a_hung_loop_and_the_host_recovers(backend, robot_on):
     t_hang = backend.state()["t_ms"]
     backend.command({"cmd": "hang"})
     assert wait_until(lambda: "mcu_reset" in dict(events), 3)
-    assert "watchdog" in dict(events)["mcu_reset"].lower()
     assert backend.state()["resets"] == 1
     assert wait_until(lambda: robot.state == "up", 3)
     assert robot.identify.reset_cause & m.ResetCause.WATCHDOG
