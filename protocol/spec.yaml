@@ -36,7 +36,7 @@ constants:
   PWM_MAX: {value: 255, doc: "magnitude of a full-scale PWM command"}
   SERVO_MIN_US: {value: 500, doc: "shortest servo pulse"}
   SERVO_MAX_US: {value: 2500, doc: "longest servo pulse"}
-  SERVO_CENTER_US: {value: 1500, doc: "servo pulse at start and after STOP"}
+  SERVO_CENTER_US: {value: 1500, doc: "servo centre pulse (no pulse is sent before a servo's first command; STOP holds)"}
   SONAR_MAX_MM: {value: 5000, doc: "largest distance the sonar reports"}
 
 # ACK result codes: the outcome of the command the ACK names.

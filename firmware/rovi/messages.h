@@ -32,7 +32,7 @@ constexpr uint16_t MAX_RGB = 8;  // RGB pixels addressable by SET_RGB
 constexpr uint16_t PWM_MAX = 255;  // magnitude of a full-scale PWM command
 constexpr uint16_t SERVO_MIN_US = 500;  // shortest servo pulse
 constexpr uint16_t SERVO_MAX_US = 2500;  // longest servo pulse
-constexpr uint16_t SERVO_CENTER_US = 1500;  // servo pulse at start and after STOP
+constexpr uint16_t SERVO_CENTER_US = 1500;  // servo centre pulse (no pulse is sent before a servo's first command; STOP holds)
 constexpr uint16_t SONAR_MAX_MM = 5000;  // largest distance the sonar reports
 
 namespace Result {

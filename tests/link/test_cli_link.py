@@ -41,10 +41,10 @@ def test_ping_prints_percentiles(port):
 
 def test_actions_reach_the_hardware(port):
     assert rovi("link", "--port", port.pty, "servo", "2", "2000", "0").returncode == 0
-    assert rovi("link", "--port", port.pty, "rgb", "1", "10", "20", "30").returncode == 0
+    assert rovi("link", "--port", port.pty, "rgb", "0", "10", "20", "30").returncode == 0
     assert rovi("link", "--port", port.pty, "beep", "1900", "50").returncode == 0
     state = port.state()
-    assert state["servos"][2] == 2000 and state["rgb"][1] == [10, 20, 30] and state["buzzer"]["beeps"] == 1
+    assert state["servos"][2] == 2000 and state["rgb"][0] == [10, 20, 30] and state["buzzer"]["beeps"] == 1
     result = rovi("link", "--port", port.pty, "motors", "100", "-100", "--seconds", "0.3")
     assert result.returncode == 0, result.stderr
     wheels = json.loads(result.stdout.splitlines()[-1])["wheels"]

@@ -89,7 +89,7 @@ def _ack_result(robot, seq, m) -> int:
         print("rovi link: no ack", file=sys.stderr)
         return 1
     if result != m.Result.OK:
-        print(f"rovi link: refused: {m.RESULT_TEXT.get(result, result)}", file=sys.stderr)
+        print(f"rovi link: {m.RESULT_TEXT.get(result, result)}", file=sys.stderr)
         return 1
     return 0
 

@@ -93,12 +93,12 @@ class FirmwareState:
     last_valid_rx: float = 0.0
     deadman_stopped: bool = False
     mode: int = m.MotorMode.PWM
-    pid: tuple = (0.8, 0.15, 0.0, 0.02)
+    pid: tuple = (0.2, 2.0, 0.0, 0.02)  # the firmware's PID_DEFAULT_* until SET_PID
     counters: dict = field(default_factory=lambda: dict(bad_crc=0, bad_frame=0, rx_overruns=0, dropped=0, deadman_trips=0))
 
 
 class Emulator:
-    def __init__(self, motors: int = 4, servos: int = 8, rgb: int = 2, sonar: bool = True,
+    def __init__(self, motors: int = 4, servos: int = 8, rgb: int = 1, sonar: bool = True,
                  faults: Faults | None = None, seed: int | None = None, link_path: str | None = None,
                  schema_hash: int = m.SCHEMA_HASH):
         self.motors, self.servo_count, self.rgb_count = motors, servos, rgb
@@ -258,6 +258,7 @@ class Emulator:
 
     def _boot(self, cause: int) -> None:
         self.fw = FirmwareState()
+        self._sonar_at_boot = self.sonar_present  # IDENTIFY's capability, probed once at boot
         self._reset_cause = cause
         if cause & m.ResetCause.WATCHDOG:
             self.fw.shutdown = m.ShutdownReason.WATCHDOG
@@ -367,6 +368,9 @@ class Emulator:
         fw = self.fw
         fw.expected = (seq + 1) & 0xFF
         fw.session = True
+        fw.deadman_stopped = False
+        fw.periods_s = {k: 0.0 for k in fw.periods_s}  # a refused HELLO leaves telemetry off
+        self._stop(latch=0)  # every HELLO starts from motors at rest, as the firmware does
         if msg.protocol_version != m.PROTOCOL_VERSION or msg.schema_hash != self.schema_hash:
             fw.shutdown = m.ShutdownReason.SCHEMA_MISMATCH
             self._send(self._identify())
@@ -437,7 +441,7 @@ class Emulator:
         elif isinstance(msg, m.SonarRgb):
             if msg.mode > 1:
                 return m.Result.RANGE
-            if not self.sonar_present:
+            if not self._sonar_at_boot:
                 return m.Result.UNSUPPORTED
             self.sonar_rgb = msg
         return m.Result.OK
@@ -494,7 +498,7 @@ class Emulator:
             return m.Sonar(t_ms=self.now_ms(), mm=max(0, min(0xFFFF, mm)), status=status)
         fw = self.fw
         flags = (1 if fw.deadman_stopped else 0) | (2 if any(w.pwm or w.target_tps for w in self.wheels) else 0)
-        flags |= 4 if self.sonar_present else 0
+        flags |= 4 if self._sonar_status == m.SonarStatus.OK else 0
         return m.Status(uptime_ms=self.now_ms(), shutdown_reason=fw.shutdown, flags=flags,
                         loop_max_us=int(LOOP_S * 1e6), **fw.counters)
 

@@ -32,7 +32,7 @@ MAX_RGB = 8  # RGB pixels addressable by SET_RGB
 PWM_MAX = 255  # magnitude of a full-scale PWM command
 SERVO_MIN_US = 500  # shortest servo pulse
 SERVO_MAX_US = 2500  # longest servo pulse
-SERVO_CENTER_US = 1500  # servo pulse at start and after STOP
+SERVO_CENTER_US = 1500  # servo centre pulse (no pulse is sent before a servo's first command; STOP holds)
 SONAR_MAX_MM = 5000  # largest distance the sonar reports
 
 
