@@ -34,6 +34,7 @@ static struct {
     bool booted;             // hook armed after the initial power-on reset
     bool reset_seen;         // a reset happened inside avr_run; tidy up after it
     uint32_t resets;
+    uint64_t last_reset_cycle;
     bool hang_armed;
     uint32_t hang_pc;
     uint8_t hang_saved[2];
@@ -115,6 +116,7 @@ static void reset_hook(avr_t *avr) {
     if (!g.booted)
         return;
     g.resets++;
+    g.last_reset_cycle = avr->cycle;
     g.reset_seen = true;
     // A reset reloads nothing from flash on real hardware either, but our injected hang
     // is not part of the firmware: take it out so the board comes back up.
@@ -200,8 +202,8 @@ static void reply_state(void) {
     robot_state_json(&g.robot, &b);
     jb_printf(&b, ", ");
     sonar_state_json(&g.sonar, &b);
-    jb_printf(&b, ", \"resets\": %u, \"hang\": %s, \"lag_max_ms\": %.3f, ", g.resets, g.hang_armed ? "true" : "false",
-              g.lag_max_ms);
+    jb_printf(&b, ", \"resets\": %u, \"last_reset_ms\": %.3f, \"hang\": %s, \"lag_max_ms\": %.3f, ", g.resets,
+              g.resets ? cycles_ms(g.last_reset_cycle) : 0.0, g.hang_armed ? "true" : "false", g.lag_max_ms);
     link_state_json(&g.link, &b);
     jb_printf(&b, "}\n");
     fputs(b.data, g.out);
