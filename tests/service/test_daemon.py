@@ -54,6 +54,10 @@ class Blocker(Detector):
         self.hold = threading.Event()
         self.release = threading.Event()
         self.blocked = threading.Event()
+        self.prepared_at: float | None = None
+
+    def prepare(self):
+        self.prepared_at = time.monotonic()
 
     def detect(self, frame):
         if self.hold.is_set():
@@ -122,6 +126,12 @@ def test_ready_comes_after_the_handshake_with_a_meaningful_status(served):
     assert wait_until(lambda: any(" fps" in f["STATUS"] and "p99" in f["STATUS"] and float(f["STATUS"].split(";")[1].split()[0]) > 0
                                   for _, f in grams.having("STATUS")), 5)
 
+
+
+def test_detectors_are_prepared_before_ready(served):
+    daemon, grams, blocker = served
+    assert wait_until(lambda: grams.having("READY"), 5)
+    assert blocker.prepared_at is not None and blocker.prepared_at < grams.having("READY")[0][0]
 
 def test_watchdog_pings_while_running_and_stops_when_the_pipeline_stalls(served):
     daemon, grams, blocker = served

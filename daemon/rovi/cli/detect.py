@@ -32,6 +32,8 @@ def run(args: argparse.Namespace) -> int:
 
     section, locate = detector_section(args.config, args.detectors)
     detectors = build_detectors(section, locate)
+    for det in detectors:
+        det.prepare()  # lookup tables before the first image, so its "ms" are the detection's own
     annotate = Path(args.annotate) if args.annotate else None
     if annotate is not None:
         try:

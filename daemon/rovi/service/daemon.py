@@ -1,10 +1,11 @@
 """The daemon: wiring of capture, pool, behaviours, arbiter and link, and its life as a service.
 
-Start-up order makes "READY" mean something: config is already valid, then the camera opens,
-then the link handshakes, and only then READY=1. While running, the main thread pings the
-systemd watchdog only when the pipeline made progress since the last ping, publishes STATUS=,
-writes a stats line every ``stats.interval_s``, and logs each state change once. SIGTERM/SIGINT
-send STOP (waiting for its ack), close the camera and return 0.
+Start-up order makes "READY" mean something: config is already valid, the detectors have built
+their lookup tables, then the camera opens, then the link handshakes, and only then READY=1.
+While running, the main thread pings the systemd watchdog only when the pipeline made progress
+since the last ping, publishes STATUS=, writes a stats line every ``stats.interval_s``, and logs
+each state change once. SIGTERM/SIGINT send STOP (waiting for its ack), close the camera and
+return 0.
 """
 
 from __future__ import annotations
@@ -68,6 +69,8 @@ class Daemon:
         cfg = self.config
         event(log, "starting", "rovi starting: config %s, camera %s, link %s", cfg.source,
               self.source.describe(), cfg.link.port)
+        for detector in cfg.detectors:
+            detector.prepare()  # lookup tables now: the first frame after READY must not pay for them
         self.capture = CaptureThread(self.source, self.slot, cfg.camera, self._on_camera_event)
         try:
             self.capture.open_now()
