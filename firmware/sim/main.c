@@ -65,21 +65,6 @@ static void quiet_logger(avr_t *avr, const int level, const char *fmt, va_list a
         vfprintf(stderr, fmt, ap);
 }
 
-// Every WDR instruction is an avr_ioctl() that walks the I/O module list until one
-// answers; the firmware resets the watchdog once per loop, and with the watchdog near
-// the end of the list that walk was half of all simulation time. Answer it first.
-static void watchdog_first(avr_t *avr) {
-    avr_io_t **link = &avr->io_port;
-    while (*link && strcmp((*link)->kind, "watchdog"))
-        link = &(*link)->next;
-    if (!*link || link == &avr->io_port)
-        return;
-    avr_io_t *wd = *link;
-    *link = wd->next;
-    wd->next = avr->io_port;
-    avr->io_port = wd;
-}
-
 // simavr 1.6 has no phase-correct PWM modes (WGM 1..3) on the 16-bit timers; the Arduino
 // core puts timers 1, 3, 4 and 5 in mode 1, and the firmware counts Timer3 overflows. In an
 // unsupported mode the overflow interrupt fired back to back and starved the loop (a 2 ms
@@ -440,7 +425,6 @@ int main(int argc, char **argv) {
     avr_load_firmware(g.avr, &fw);
     g.avr->frequency = SIM_FREQ;
     g.avr->log = LOG_WARNING;
-    watchdog_first(g.avr);
     timers_phase_correct_as_fast(g.avr);
     // simavr re-polls every low-level-triggered INT pin on a timer (an ioctl each time),
     // even while that INT is masked; that polling cost more than the CPU itself. The

@@ -59,7 +59,3 @@ double meter_duty(const meter_t *m, uint64_t now) {
     }
     return m->level ? 1.0 : 0.0;
 }
-
-uint64_t meter_settled_at(const meter_t *m, uint64_t now) {
-    return meter_toggling(m, now) ? now : m->last_edge;
-}

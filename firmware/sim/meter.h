@@ -24,5 +24,3 @@ void meter_reset(meter_t *m);
 bool meter_toggling(const meter_t *m, uint64_t now);
 // Fraction of time high, 0..1: the last complete period while toggling, else the level.
 double meter_duty(const meter_t *m, uint64_t now);
-// Cycle at which the output last changed its steady value (for "stopped at" stamps).
-uint64_t meter_settled_at(const meter_t *m, uint64_t now);
