@@ -1,8 +1,8 @@
 """The real firmware in simavr: find, build and start the harness (``firmware/sim/rovi-sim``).
 
 The harness and the firmware ELF are built from the source tree (they are not package data):
-``make -C firmware elf`` and ``make -C firmware/sim``, run only when an output is missing
-(``rebuild=True`` asks make every time; make itself skips what is up to date).
+``make -C firmware elf`` and ``make -C firmware/sim``, run when an output is missing or older
+than its sources (``rebuild=True`` asks make every time; make itself skips what is current).
 The tree is found from ``ROVI_SOURCE`` or, for a checkout, relative to this file.
 A baud rate other than the protocol's 1 Mbaud uses the firmware built for it
 (``make -C firmware elf BAUD=N`` -> ``build/rovi-N.elf``), so the MCU's UART and the
@@ -98,13 +98,22 @@ def _make(directory: Path, *targets: str) -> None:
         raise SimUnavailable(f"make -C {directory} {' '.join(targets)} failed (exit {proc.returncode})")
 
 
+def _stale(output: Path, *sources: Path) -> bool:
+    """Missing, or older than any of these files (or the files directly in these folders)."""
+    if not output.is_file():
+        return True
+    files = [f for s in sources for f in ([s] if s.is_file() else s.iterdir() if s.is_dir() else []) if f.is_file()]
+    return any(f.stat().st_mtime > output.stat().st_mtime for f in files)
+
+
 def ensure_built(elf: str | os.PathLike | None = None, rebuild: bool = False, baud: int | None = None) -> SimPaths:
-    """Build the ELF for this baud (unless one is given) and the harness if missing."""
+    """Build the ELF for this baud (unless one is given) and the harness when missing or stale."""
     p = paths(elf, baud)
-    if elf is None and (rebuild or not p.elf.is_file()):
+    sketch = p.firmware_dir / "rovi"
+    if elf is None and (rebuild or _stale(p.elf, sketch)):
         variant = _variant(baud)
         _make(p.firmware_dir, "elf", *([f"BAUD={variant}"] if variant else []))
-    if rebuild or not p.harness.is_file():
+    if rebuild or _stale(p.harness, p.sim_dir, sketch / "board.h"):
         _make(p.sim_dir)
     if not p.elf.is_file():
         raise SimUnavailable(f"firmware ELF not found: {p.elf}")
