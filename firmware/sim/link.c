@@ -64,7 +64,7 @@ static void link_from_uart(struct avr_irq_t *irq, uint32_t value, void *param) {
     uint8_t byte = (uint8_t)value;
     if (!link_fault(l, &byte, l->drop_out, l->corrupt_out))
         return;
-    uint64_t at = l->avr->cycle;
+    uint64_t at = l->avr->cycle + l->delay_cycles;
     if (l->baud) {
         if (l->tx_free_at > at)
             at = l->tx_free_at;

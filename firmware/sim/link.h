@@ -26,6 +26,7 @@ typedef struct {
     uint64_t tx_free_at;     // when the simulated wire is free for the next byte
     // Fault injection, per byte each way (probabilities 0..1), like `rovi emulate`.
     double drop_in, corrupt_in, drop_out, corrupt_out;
+    uint64_t delay_cycles;   // added to every MCU -> host byte (like `rovi emulate`'s delay_ms)
     uint64_t rng;
     uint64_t faulted;        // bytes dropped or corrupted on purpose
     uint64_t rx_bytes, tx_bytes, tx_dropped;

@@ -269,11 +269,22 @@ static void handle_command(const char *line) {
                 *rates[i] = v;
             }
         }
+        double delay_ms;
+        if (json_double(line, "delay_ms", &delay_ms)) {
+            if (delay_ms < 0 || delay_ms > 10000) {
+                reply_error("delay_ms must be 0..10000%s", "");
+                return;
+            }
+            g.link.delay_cycles = (uint64_t)(delay_ms * CYCLES_PER_MS);
+        }
         long seed;
         if (json_int(line, "seed", &seed))
             g.link.rng = (uint64_t)seed * 0x9E3779B97F4A7C15ULL | 1;
-        fprintf(g.out, "{\"ok\": true, \"drop_in\": %g, \"corrupt_in\": %g, \"drop_out\": %g, \"corrupt_out\": %g}\n",
-                g.link.drop_in, g.link.corrupt_in, g.link.drop_out, g.link.corrupt_out);
+        fprintf(g.out,
+                "{\"ok\": true, \"drop_in\": %g, \"corrupt_in\": %g, \"drop_out\": %g, \"corrupt_out\": %g, "
+                "\"delay_ms\": %g}\n",
+                g.link.drop_in, g.link.corrupt_in, g.link.drop_out, g.link.corrupt_out,
+                g.link.delay_cycles / (double)CYCLES_PER_MS);
     } else if (!strcmp(cmd, "quit")) {
         fprintf(g.out, "{\"ok\": true}\n");
         stop_requested = 1;
