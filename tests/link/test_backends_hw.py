@@ -49,6 +49,24 @@ def test_identify_reports_the_boards_capabilities(backend, robot_on):
     assert ident.rx_buffer == m.RX_BUFFER and ident.sonar == 1
 
 
+def test_hello_sets_the_telemetry_rates(backend, robot_on):
+    robot = robot_on(backend, encoder_period_ms=20, sonar_period_ms=50)
+    enc_t, sonar_t = set(), set()
+    end = time.monotonic() + 0.6
+    while time.monotonic() < end:
+        if robot.encoders:
+            enc_t.add(robot.encoders.msg.t_us)
+        if robot.sonar:
+            sonar_t.add(robot.sonar.msg.t_ms)
+        time.sleep(0.002)
+    enc_gaps = [b - a for a, b in zip(sorted(enc_t), sorted(enc_t)[1:])]
+    sonar_gaps = [b - a for a, b in zip(sorted(sonar_t), sorted(sonar_t)[1:])]
+    assert len(enc_gaps) >= 10 and len(sonar_gaps) >= 4
+    # MCU timestamps: the period as the MCU kept it (a sample the poll missed shows as 2x).
+    assert min(enc_gaps) == pytest.approx(20_000, rel=0.1)
+    assert min(sonar_gaps) == pytest.approx(50, rel=0.1)
+
+
 def test_pwm_duty_and_direction_reach_the_pins_and_encoders_count(backend, robot_on):
     robot = robot_on(backend)
     start = [w["count"] for w in backend.state()["wheels"]]
