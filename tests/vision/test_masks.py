@@ -51,6 +51,64 @@ def test_clean_region_equals_cleaning_the_whole_mask():
             assert np.array_equal(rebuilt, whole), (trial, open_size, close_size)
 
 
+def _rebuilt(shape, region):
+    box, x0, y0 = region
+    whole = np.zeros(shape, np.uint8)
+    whole[y0:y0 + box.shape[0], x0:x0 + box.shape[1]] = box
+    return whole
+
+
+@pytest.mark.parametrize("open_size, close_size, margin", [(3, 0, 0), (2, 0, 0), (4, 3, 0), (5, 0, 4), (3, 5, 2), (0, 3, 0)])
+def test_colour_regions_equal_cleaning_the_whole_frame(open_size, close_size, margin):
+    """Looking up only the boxes around grid hits loses nothing, at the frame edges too."""
+    lab = thresholds.load("lab.yaml")
+    classifier = masks.ColorClassifier(lab.select(["red", "green", "blue"]))
+    rng = np.random.default_rng(11)
+    paints = {"red": (0, 0, 220), "green": (0, 200, 0), "blue": (220, 0, 0)}
+    for trial in range(25):
+        image = np.full((90, 120, 3), 128, np.uint8)
+        for _ in range(rng.integers(0, 6)):
+            paint = paints[rng.choice(list(paints))]
+            centre = (int(rng.integers(-8, 128)), int(rng.integers(-8, 98)))
+            cv2.circle(image, centre, int(rng.integers(1, 14)), paint, -1)
+        for _ in range(rng.integers(0, 4)):  # stripes too thin to survive, crossing the boxes' edges
+            paint = paints[rng.choice(list(paints))]
+            x, y = int(rng.integers(0, 120)), int(rng.integers(0, 90))
+            thin = max(1, open_size - 1)
+            if rng.random() < 0.5:
+                image[:, x:x + thin] = paint
+            else:
+                image[y:y + thin, :] = paint
+        speckle = rng.random(image.shape[:2]) < 0.03
+        image[speckle] = np.array(list(paints.values()), np.uint8)[rng.integers(0, 3, int(speckle.sum()))]
+        bits = classifier.bits(image)
+        regions = masks.colour_regions(classifier, image, open_size, close_size, margin)
+        for rng_c, region in zip(classifier.ranges, regions):
+            whole = masks.clean(classifier.mask(bits, rng_c.name), open_size, close_size)
+            assert np.array_equal(_rebuilt(bits.shape, region) > 0, whole > 0), (trial, rng_c.name)
+            box, x0, y0 = region
+            if whole.any():  # the margin asked for is there around every kept pixel
+                ys, xs = np.nonzero(whole)
+                assert xs.min() - x0 >= min(margin, xs.min()) and ys.min() - y0 >= min(margin, ys.min())
+
+
+def test_colour_regions_cut_boxes_erode_as_the_frame_does():
+    """A stripe too thin to survive the opening, lying along a box edge, must not survive it
+    either because the box cut it off from its neighbours."""
+    classifier = masks.ColorClassifier(thresholds.load("lab.yaml").select(["red"]))
+    for along in range(70):
+        for vertical in (False, True):
+            image = np.full((70, 70, 3), 128, np.uint8)
+            cv2.circle(image, (35, 35), 8, (0, 0, 220), -1)
+            if vertical:
+                image[:, along:along + 2] = (0, 0, 220)
+            else:
+                image[along:along + 2, :] = (0, 0, 220)
+            whole = masks.clean(classifier.mask(classifier.bits(image), "red"), 3)
+            region = masks.colour_regions(classifier, image, 3)[0]
+            assert np.array_equal(_rebuilt(whole.shape, region) > 0, whole > 0), (along, vertical)
+
+
 def test_processing_size_never_enlarges():
     assert masks.processing_size((480, 640, 3), [320, 240]) == (320, 240)
     assert masks.processing_size((240, 320, 3), [320, 240]) == (320, 240)

@@ -103,10 +103,9 @@ class ColorDetector(masks.ColorBased):
     def detect(self, frame: np.ndarray) -> list[Detection]:
         p = self.params
         small = masks.shrink(as_bgr(frame), self.size, p.blur)
-        bits = self.classifier.bits(small.image)
+        regions = masks.colour_regions(self.classifier, small.image, p.open, p.close)
         found: list[Detection] = []
-        for name in self.classifier.names:
-            box, x0, y0 = masks.clean_region(self.classifier.mask(bits, name), p.open, p.close)
+        for name, (box, x0, y0) in zip(self.classifier.names, regions):
             blobs = blobs_in(box, small, p.min_area, p.max_blobs, "color", name, (x0, y0))
             ids = self.trackers[name].update([b.center for b in blobs], self._ids)
             for blob, (track_id, age) in zip(blobs, ids):
@@ -159,7 +158,7 @@ def blobs_in(mask: np.ndarray, small: masks.Shrunk, min_area: float, max_blobs: 
     sx, sy = small.scale_x, small.scale_y
     limit = min_area / (sx * sy)
     sized = [(a, i) for i, c in enumerate(contours) if (a := cv2.contourArea(c)) > limit]
-    sized.sort(reverse=True)
+    sized.sort(key=lambda ai: -ai[0])  # stable: of equal areas the first contour wins, as in the seed
     out = []
     for area, i in sized[: max_blobs or None]:
         c = contours[i]

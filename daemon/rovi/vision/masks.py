@@ -111,12 +111,14 @@ class ColorClassifier:
         self.names = tuple(r.name for r in ranges)
         self._table: np.ndarray | None = None
         self._bits: dict[str, int] = {}
+        self._values: tuple[int, ...] = ()
         _TABLES.announce(ranges)
 
     def _load(self) -> np.ndarray:
         if self._table is None:  # built on first use so that config checks stay fast
             table, bits = _TABLES.get(self.ranges)
             self._bits = {r.name: 1 << bit for r, bit in bits.items()}
+            self._values = tuple(self._bits[name] for name in self.names)
             self._table = table
         return self._table
 
@@ -128,6 +130,12 @@ class ColorClassifier:
         """Build (or find) the lookup table now."""
         self._load()
 
+    @property
+    def values(self) -> tuple[int, ...]:
+        """Each colour's bit value, in ``names`` order."""
+        self._load()
+        return self._values
+
     def bit(self, name: str) -> int:
         """The value of colour ``name``'s bit in ``bits`` images."""
         self._load()
@@ -136,8 +144,10 @@ class ColorClassifier:
     def bits(self, bgr: np.ndarray) -> np.ndarray:
         """uint8 image of colour bits per pixel; ``mask`` picks one colour out of it (the
         table may hold other detectors' colours too)."""
-        bgra = cv2.cvtColor(bgr, cv2.COLOR_BGR2BGRA)
-        index = np.bitwise_and(bgra.view("<u4")[..., 0], 0xFFFFFF)
+        # Read as a signed int32, a BGRA pixel is (r << 16 | g << 8 | b) - 2**24 because its alpha
+        # is 255: a negative index counts from the table's end, so it lands on the same entry and
+        # saves masking the alpha off (a pass over the image).
+        index = cv2.cvtColor(bgr, cv2.COLOR_BGR2BGRA).view("<i4")[..., 0]
         return np.take(self.table, index)
 
     def mask(self, bits: np.ndarray, name: str) -> np.ndarray:
@@ -201,10 +211,96 @@ def clean_region(mask: np.ndarray, open_size: int = 0, close_size: int = 0, marg
     x, y, w, h = cv2.boundingRect(mask)
     if w == 0 or h == 0:
         return mask[:0, :0], 0, 0
+    x0, y0, x1, y1 = _padded((x, y, w, h), mask.shape, open_size, close_size, margin)
+    return clean(mask[y0:y1, x0:x1], open_size, close_size), x0, y0
+
+
+def clean_regions(bits: np.ndarray, values: tuple[int, ...], open_size: int = 0, close_size: int = 0,
+                  margin: int = 0) -> list[tuple[np.ndarray, int, int]]:
+    """``clean_region`` of each colour bit ``value`` of a ``bits`` image, in ``values`` order;
+    the same boxes, found for all colours at once (see ``bounding_boxes``)."""
+    out = []
+    for value, found in zip(values, bounding_boxes(bits, values)):
+        if found is None:
+            out.append((bits[:0, :0], 0, 0))
+            continue
+        x0, y0, x1, y1 = _padded(found, bits.shape, open_size, close_size, margin)
+        out.append((clean(cv2.bitwise_and(bits[y0:y1, x0:x1], value), open_size, close_size), x0, y0))
+    return out
+
+
+def colour_regions(classifier: ColorClassifier, image: np.ndarray, open_size: int = 0, close_size: int = 0,
+                   margin: int = 0) -> list[tuple[np.ndarray, int, int]]:
+    """``clean_regions`` of ``classifier.bits(image)`` for each of the classifier's colours,
+    looking up only the pixels the result can depend on.
+
+    An opening keeps only pixels of ``open_size``-square windows that are wholly the colour,
+    and every such window holds one pixel of the grid of every ``open_size``-th row and
+    column. So the grid is classified first, and each colour's pixels only in the box around
+    its grid hits, with room for the opening, closing and ``margin``: the cleaned masks are
+    exactly those of the whole frame, but the table lookup (a third of the colour detector's
+    time) covers the frame's colour patches instead of all of it.
+    """
+    values = classifier.values
+    if open_size < 2:  # nothing guarantees a grid hit: classify every pixel
+        return clean_regions(classifier.bits(image), values, open_size, close_size, margin)
+    step = open_size
+    # opened pixels lie within 2 * step of a grid hit, closing adds up to 2 * (close_size // 2);
+    # one more pixel keeps the blanked box edge clear of all of them
+    reach = 2 * step + 2 * (close_size // 2) + 2 + margin
+    h, w = image.shape[:2]
+    out = []
+    for value, hits in zip(values, bounding_boxes(classifier.bits(image[::step, ::step]), values)):
+        if hits is None:
+            out.append((image[:0, :0, 0], 0, 0))
+            continue
+        gx, gy, gw, gh = hits
+        x0, y0 = max(0, gx * step - reach), max(0, gy * step - reach)
+        x1, y1 = min(w, (gx + gw - 1) * step + reach + 1), min(h, (gy + gh - 1) * step + reach + 1)
+        mask = cv2.bitwise_and(classifier.bits(image[y0:y1, x0:x1]), value)
+        _blank_cut_edges(mask, x0 > 0, y0 > 0, x1 < w, y1 < h)
+        out.append((clean(mask, open_size, close_size), x0, y0))
+    return out
+
+
+def _blank_cut_edges(mask: np.ndarray, left: bool, top: bool, right: bool, bottom: bool) -> None:
+    """Clear the box edges that cut through the frame. Pixels beyond them are left out, and an
+    erosion would count them as the colour (as it does beyond the frame's own edges): the
+    blank edge makes the box erode as the frame does there."""
+    if left:
+        mask[:, 0] = 0
+    if top:
+        mask[0, :] = 0
+    if right:
+        mask[:, -1] = 0
+    if bottom:
+        mask[-1, :] = 0
+
+
+def bounding_boxes(bits: np.ndarray, values: tuple[int, ...]) -> list[tuple[int, int, int, int] | None]:
+    """``cv2.boundingRect`` of each bit ``value``'s pixels in ``bits`` (None when it has none).
+
+    The columns and rows are OR-ed together once for all colours, and each colour's box is
+    read off those two short lines: ``boundingRect`` scans the whole image per colour, and
+    that was a tenth of the colour detector's time.
+    """
+    cols = np.bitwise_or.reduce(bits, axis=0)
+    rows = np.bitwise_or.reduce(bits, axis=1)
+    out: list[tuple[int, int, int, int] | None] = []
+    for value in values:
+        # 1-D arrays reach OpenCV as one row: the "x" extent is the extent along the line
+        x, _, w, _ = cv2.boundingRect(cv2.bitwise_and(cols, value))
+        y, _, h, _ = cv2.boundingRect(cv2.bitwise_and(rows, value)) if w else (0, 0, 0, 0)
+        out.append((x, y, w, h) if w else None)
+    return out
+
+
+def _padded(box: tuple[int, int, int, int], shape: tuple[int, ...], open_size: int, close_size: int,
+            margin: int) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1): ``box`` widened by the empty border cleaning needs, within the image."""
+    x, y, w, h = box
     pad = open_size // 2 + 2 * (close_size // 2) + 1 + margin
-    x0, y0 = max(0, x - pad), max(0, y - pad)
-    box = mask[y0:min(mask.shape[0], y + h + pad), x0:min(mask.shape[1], x + w + pad)]
-    return clean(box, open_size, close_size), x0, y0
+    return max(0, x - pad), max(0, y - pad), min(shape[1], x + w + pad), min(shape[0], y + h + pad)
 
 
 def check_size(size, where: str) -> tuple[int, int] | None:
@@ -238,9 +334,8 @@ class ColorMasks:
         """Like calling the masks, but each colour's mask is cut to the box around its pixels
         (see ``clean_region``): (box, x0, y0) per colour, an empty box when absent."""
         small = shrink(bgr, self.size, self.blur)
-        bits = self.classifier.bits(small.image)
-        return small, {name: clean_region(self.classifier.mask(bits, name), self.open, self.close, margin)
-                       for name in self.names}
+        cleaned = colour_regions(self.classifier, small.image, self.open, self.close, margin)
+        return small, dict(zip(self.names, cleaned))
 
 
 class ColorBased(Detector):
