@@ -141,13 +141,15 @@ class ColorClassifier:
         self._load()
         return self._bits[name]
 
-    def bits(self, bgr: np.ndarray) -> np.ndarray:
-        """uint8 image of colour bits per pixel; ``mask`` picks one colour out of it (the
-        table may hold other detectors' colours too)."""
+    def bits(self, bgr: np.ndarray, step: int = 1) -> np.ndarray:
+        """uint8 image of colour bits per pixel (of every ``step``-th row and column); ``mask``
+        picks one colour out of it (the table may hold other detectors' colours too)."""
         # Read as a signed int32, a BGRA pixel is (r << 16 | g << 8 | b) - 2**24 because its alpha
         # is 255: a negative index counts from the table's end, so it lands on the same entry and
-        # saves masking the alpha off (a pass over the image).
-        index = cv2.cvtColor(bgr, cv2.COLOR_BGR2BGRA).view("<i4")[..., 0]
+        # saves masking the alpha off (a pass over the image). The columns are skipped only in
+        # the int32 view: OpenCV takes every step-th row as it is, but would copy a BGR image
+        # with skipped columns, slowly, pixel by pixel.
+        index = cv2.cvtColor(bgr[::step], cv2.COLOR_BGR2BGRA).view("<i4")[:, ::step, 0]
         return np.take(self.table, index)
 
     def mask(self, bits: np.ndarray, name: str) -> np.ndarray:
@@ -250,11 +252,13 @@ def colour_regions(classifier: ColorClassifier, image: np.ndarray, open_size: in
     reach = 2 * step + 2 * (close_size // 2) + 2 + margin
     h, w = image.shape[:2]
     out = []
-    for value, hits in zip(values, bounding_boxes(classifier.bits(image[::step, ::step]), values)):
-        if hits is None:
+    grid = classifier.bits(image, step)
+    for value in values:
+        # the grid is small: boundingRect on it is cheaper than projections
+        gx, gy, gw, gh = cv2.boundingRect(cv2.bitwise_and(grid, value))
+        if gw == 0:
             out.append((image[:0, :0, 0], 0, 0))
             continue
-        gx, gy, gw, gh = hits
         x0, y0 = max(0, gx * step - reach), max(0, gy * step - reach)
         x1, y1 = min(w, (gx + gw - 1) * step + reach + 1), min(h, (gy + gh - 1) * step + reach + 1)
         mask = cv2.bitwise_and(classifier.bits(image[y0:y1, x0:x1]), value)
