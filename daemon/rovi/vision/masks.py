@@ -247,9 +247,10 @@ def colour_regions(classifier: ColorClassifier, image: np.ndarray, open_size: in
     if open_size < 2:  # nothing guarantees a grid hit: classify every pixel
         return clean_regions(classifier.bits(image), values, open_size, close_size, margin)
     step = open_size
-    # opened pixels lie within 2 * step of a grid hit, closing adds up to 2 * (close_size // 2);
-    # one more pixel keeps the blanked box edge clear of all of them
-    reach = 2 * step + 2 * (close_size // 2) + 2 + margin
+    # a pixel the erosion keeps lies within step // 2 of a grid hit, and its window within
+    # 2 * (step // 2); the dilation brings the kept pixels no further out, the closing adds
+    # 2 * (close_size // 2). One pixel more keeps the blanked box edge clear of all of them.
+    reach = 2 * (step // 2) + 2 * (close_size // 2) + 1 + margin
     h, w = image.shape[:2]
     out = []
     grid = classifier.bits(image, step)
