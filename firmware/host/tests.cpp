@@ -293,6 +293,8 @@ static void session(uint16_t enc = 0, uint16_t sonar = 0, uint16_t status = 0) {
 static void test_boot_identify() {
   current = "boot IDENTIFY";
   boot(ResetCause::EXTERNAL);
+  // A delimiter first: it ends whatever half frame a reset cut off on the wire.
+  CHECK(!hal.tx.empty() && hal.tx[0] == 0);
   std::vector<Reply> r = drain();
   CHECK(r.size() == 1);
   const Reply* x = find(r, MsgId::IDENTIFY);

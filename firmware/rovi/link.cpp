@@ -361,6 +361,10 @@ void link_init(uint8_t reset_cause, bool sonar_present) {
   st.shutdown = (reset_cause & ResetCause::WATCHDOG) ? ShutdownReason::WATCHDOG : ShutdownReason::BOOT;
   st.link_timeout_ms = LINK_TIMEOUT_MS;
   st.sonar_status = sonar_present ? SonarStatus::OK : SonarStatus::ABSENT;
+  // A reset can cut an outgoing frame in half; without a delimiter first, the host would
+  // decode that half and the boot IDENTIFY as one bad frame and miss the reset.
+  const uint8_t delimiter = 0;
+  serial_write(&delimiter, 1);
   send_identify();
 }
 
