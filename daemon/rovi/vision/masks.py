@@ -150,7 +150,7 @@ class ColorClassifier:
         # the int32 view: OpenCV takes every step-th row as it is, but would copy a BGR image
         # with skipped columns, slowly, pixel by pixel.
         index = cv2.cvtColor(bgr[::step], cv2.COLOR_BGR2BGRA).view("<i4")[:, ::step, 0]
-        return np.take(self.table, index)
+        return self.table.take(index)
 
     def mask(self, bits: np.ndarray, name: str) -> np.ndarray:
         """Non-zero where ``bits`` has colour ``name`` (values 0 or the colour's bit)."""
@@ -256,13 +256,14 @@ def colour_regions(classifier: ColorClassifier, image: np.ndarray, open_size: in
     grid = classifier.bits(image, step)
     for value in values:
         # the grid is small: boundingRect on it is cheaper than projections
-        gx, gy, gw, gh = cv2.boundingRect(cv2.bitwise_and(grid, value))
+        gx, gy, gw, gh = cv2.boundingRect(np.bitwise_and(grid, value))
         if gw == 0:
             out.append((image[:0, :0, 0], 0, 0))
             continue
         x0, y0 = max(0, gx * step - reach), max(0, gy * step - reach)
         x1, y1 = min(w, (gx + gw - 1) * step + reach + 1), min(h, (gy + gh - 1) * step + reach + 1)
-        mask = cv2.bitwise_and(classifier.bits(image[y0:y1, x0:x1]), value)
+        mask = classifier.bits(image[y0:y1, x0:x1])
+        np.bitwise_and(mask, value, out=mask)
         _blank_cut_edges(mask, x0 > 0, y0 > 0, x1 < w, y1 < h)
         out.append((clean(mask, open_size, close_size), x0, y0))
     return out

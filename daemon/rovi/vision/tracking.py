@@ -35,6 +35,31 @@ class Tracker:
         """
         if not self.tracks and not centers:
             return []
+        matched = self._match(centers)
+        used = {id(t) for t in matched.values()}
+        for track in self.tracks:
+            track.age += 1
+            if id(track) not in used:
+                track.misses += 1
+        self.tracks = [t for t in self.tracks if t.misses <= self.forget]
+        out = []
+        for i, c in enumerate(centers):
+            track = matched.get(i)
+            if track is None:
+                track = Track(next(ids), c or (0.0, 0.0))
+                self.tracks.append(track)
+            elif c is not None:
+                track.center, track.misses = c, 0
+            out.append((track.track_id, track.age))
+        return out
+
+    def _match(self, centers: list[tuple[float, float] | None]) -> dict[int, Track]:
+        """Centre index -> the track it continues."""
+        if len(centers) == 1 and centers[0] is not None:
+            # the usual case (one blob per colour): its nearest track, the first of equals, as below
+            c = centers[0]
+            nearest = min(self.tracks, key=lambda t: math.dist(c, t.center), default=None)
+            return {0: nearest} if nearest is not None and math.dist(c, nearest.center) <= self.gate else {}
         pairs = sorted(
             (math.dist(c, t.center), i, j)
             for i, c in enumerate(centers) if c is not None
@@ -49,21 +74,7 @@ class Tracker:
                 continue
             matched[i] = self.tracks[j]
             used.add(j)
-        for j, track in enumerate(self.tracks):
-            track.age += 1
-            if j not in used:
-                track.misses += 1
-        self.tracks = [t for t in self.tracks if t.misses <= self.forget]
-        out = []
-        for i, c in enumerate(centers):
-            track = matched.get(i)
-            if track is None:
-                track = Track(next(ids), c or (0.0, 0.0))
-                self.tracks.append(track)
-            elif c is not None:
-                track.center, track.misses = c, 0
-            out.append((track.track_id, track.age))
-        return out
+        return matched
 
 
 def id_source(start: int = 1) -> Iterator[int]:
