@@ -338,7 +338,7 @@ class ColorMasks:
 
     def regions(self, bgr: np.ndarray, margin: int = 0) -> tuple[Shrunk, dict[str, tuple[np.ndarray, int, int]]]:
         """Like calling the masks, but each colour's mask is cut to the box around its pixels
-        (see ``clean_region``): (box, x0, y0) per colour, an empty box when absent."""
+        (see ``colour_regions``): (box, x0, y0) per colour, an empty box when absent."""
         small = shrink(bgr, self.size, self.blur)
         cleaned = colour_regions(self.classifier, small.image, self.open, self.close, margin)
         return small, dict(zip(self.names, cleaned))
