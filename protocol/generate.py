@@ -207,8 +207,6 @@ def gen_python(model: dict) -> str:
         if m.list:
             item_t = "int" if m.scalar_list else m.item_cls
             out.append(f"    {m.list['name']}: tuple[{item_t}, ...] = ()")
-        if not m.fields and not m.list:
-            pass
         # encode
         out += ["", "    def payload(self) -> bytes:"]
         args = []
@@ -242,7 +240,8 @@ def gen_python(model: dict) -> str:
                 "        if len(payload) != cls.FIXED_SIZE:",
                 f"            raise ValueError(f'{m.name}: bad payload length {{len(payload)}}')",
             ]
-        out.append("        head = cls._FMT.unpack_from(payload, 0)")
+        if m.fields:
+            out.append("        head = cls._FMT.unpack_from(payload, 0)")
         kwargs = []
         for i, f in enumerate(m.fields):
             if f["type"].startswith("char["):
@@ -406,7 +405,7 @@ def gen_cpp(model: dict) -> str:
             ln = m.list["name"]
             out.append(f"    {ln}_count = (len - FIXED_SIZE) / ITEM_SIZE;")
             out.append(f"    for (uint8_t i = 0; i < {ln}_count; i++) {{")
-            out.append(f"      const uint8_t* q = p + FIXED_SIZE + i * ITEM_SIZE;")
+            out.append("      const uint8_t* q = p + FIXED_SIZE + i * ITEM_SIZE;")
             ioff = 0
             for f in m.list["fields"]:
                 expr = get_expr(f["type"], str(ioff)).replace("p[", "q[").replace("(p +", "(q +")
@@ -429,7 +428,7 @@ def gen_cpp(model: dict) -> str:
         if m.list:
             ln = m.list["name"]
             out.append(f"    for (uint8_t i = 0; i < {ln}_count; i++) {{")
-            out.append(f"      uint8_t* q = p + FIXED_SIZE + i * ITEM_SIZE;")
+            out.append("      uint8_t* q = p + FIXED_SIZE + i * ITEM_SIZE;")
             ioff = 0
             for f in m.list["fields"]:
                 stmt = put_stmt(f["type"], str(ioff), f"{ln}[i].{f['name']}")

@@ -16,7 +16,6 @@ import pytest
 from rovi.link import messages as m
 from rovi.link.control import wait_until
 
-from .conftest import start_backend
 
 LINK_TIMEOUT_MS = 250
 PID_PERIOD_MS = 20
@@ -264,25 +263,17 @@ def test_watchdog_fires_one_timeout_after_the_loop_stops(backend):
     state = backend.state()
     if "last_reset_ms" not in state:
         pytest.skip(f"{backend.kind} state has no last_reset_ms")
-    # The last wdt_reset() came at most one loop iteration before the hang.
-    assert WATCHDOG_MS - 5 <= state["last_reset_ms"] - t_hang <= WATCHDOG_MS + 5
+    # The last wdt_reset() came at most one loop iteration before the hang (simulated time;
+    # the emulator's wall clock on a shared machine gets the deadman's 50 ms).
+    slack = 5 if backend.kind == "simavr" else 50
+    assert WATCHDOG_MS - 5 <= state["last_reset_ms"] - t_hang <= WATCHDOG_MS + slack
 
 
-@pytest.fixture
-def simavr_backend():
-    from .conftest import _SIMAVR_MISSING
-    if _SIMAVR_MISSING:
-        pytest.skip(_SIMAVR_MISSING)
-    proc = start_backend("simavr")
-    yield proc
-    proc.stop()
-
-
-def test_stuck_sonar_bus_times_out_without_stalling_the_loop(simavr_backend, robot_on):
-    """simavr only: a sensor that holds the bus (the emulator models no I2C)."""
-    robot = robot_on(simavr_backend)
+def test_stuck_sonar_bus_times_out_without_stalling_the_loop(backend, robot_on):
+    """A sensor that holds the bus: simavr stalls its I2C; the emulator models only the outcome."""
+    robot = robot_on(backend)
     assert wait_until(lambda: robot.sonar and robot.sonar.msg.status == m.SonarStatus.OK, 1)
-    simavr_backend.command({"cmd": "sonar", "stuck": True})
+    backend.command({"cmd": "sonar", "stuck": True})
     assert wait_until(lambda: robot.sonar.msg.status == m.SonarStatus.TIMEOUT, 1)
     assert robot.ping() < 0.1
     assert wait_until(lambda: robot.status is not None, 1.5)
@@ -290,5 +281,5 @@ def test_stuck_sonar_bus_times_out_without_stalling_the_loop(simavr_backend, rob
     assert wait_until(lambda: robot.status.msg.uptime_ms > uptime, 1.5)
     # One stuck transfer costs the 2 ms Wire timeout, under the firmware's LOOP_OVERRUN_US.
     assert robot.status.msg.loop_max_us < 5000
-    simavr_backend.command({"cmd": "sonar", "stuck": False})
+    backend.command({"cmd": "sonar", "stuck": False})
     assert wait_until(lambda: robot.sonar.msg.status == m.SonarStatus.OK, 1)

@@ -6,7 +6,6 @@ import socket
 import threading
 import time
 
-import numpy as np
 import pytest
 
 from rovi.capture import Frame, FrameSource

@@ -73,7 +73,7 @@ def handle(emu, cmd: dict) -> dict:
     if name == "state":
         return {"ok": True, **emu.state()}
     if name == "sonar":
-        emu.set_sonar(mm=cmd.get("mm"), present=cmd.get("present"))
+        emu.set_sonar(mm=cmd.get("mm"), present=cmd.get("present"), stuck=cmd.get("stuck"))
     elif name == "perturb":
         emu.perturb(int(cmd["wheel"]), int(cmd["ticks"]))
     elif name == "hang":

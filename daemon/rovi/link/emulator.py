@@ -25,7 +25,7 @@ LOOP_S = 0.001  # model step; the firmware's loop is faster, 1 ms is enough for 
 MOTOR_TAU_S = 0.08  # first-order time constant of wheel speed
 MAX_TICKS_PER_S = 1500.0  # wheel speed at PWM 255
 ERROR_INTERVAL_S = 0.1  # the firmware's LINK_ERROR_INTERVAL_MS
-WATCHDOG_S = 0.5  # the firmware's watchdog timeout: a hung loop is reset after this long
+WATCHDOG_S = 0.25  # the firmware's WATCHDOG_TIMEOUT (WDTO_250MS): a hung loop resets after this long
 BOARD = "emulator"
 FW_VERSION = (0, 1, 0)
 
@@ -54,7 +54,8 @@ class Received:
 class Wheel:
     pwm: int = 0
     speed: float = 0.0  # ticks/s
-    position: float = 0.0  # ticks
+    position: float = 0.0  # ticks the wheel really turned (RESET_ENCODERS does not touch it)
+    offset: float = 0.0  # position at the last RESET_ENCODERS: the firmware counts from here
     target_tps: int = 0
     integral: float = 0.0
     last_error: float = 0.0
@@ -113,6 +114,7 @@ class Emulator:
         self.servos = [Servo() for _ in range(servos)]
         self.rgb = [(0, 0, 0)] * rgb
         self.sonar_present = sonar
+        self.sonar_stuck = False
         self.sonar_mm = 1000
         self.sonar_rgb: m.SonarRgb | None = None
         self.received: list[Received] = []
@@ -130,6 +132,7 @@ class Emulator:
         self._last_step = 0.0
         self._hang_until = 0.0
         self._rx_last = 0.0
+        self._last_reset = 0.0
         self._motor_changed = [0.0] * motors
         self._sonar_status = m.SonarStatus.OK if sonar else m.SonarStatus.ABSENT
         self._error_sent: dict[int, float] = {}
@@ -172,7 +175,6 @@ class Emulator:
     def simulate_reset(self, cause: int = m.ResetCause.EXTERNAL) -> None:
         """As if the board rebooted: state lost, boot IDENTIFY sent with this reset cause."""
         with self._lock:
-            self.resets += 1
             self._boot(cause)
 
     def hang(self) -> None:
@@ -180,14 +182,16 @@ class Emulator:
         with self._lock:
             # Outputs freeze where they were, as on a real hang, until the watchdog fires.
             self._hang_until = time.monotonic() + WATCHDOG_S
-            self.resets += 1
 
-    def set_sonar(self, mm: int | None = None, present: bool | None = None) -> None:
+    def set_sonar(self, mm: int | None = None, present: bool | None = None, stuck: bool | None = None) -> None:
+        """Distance; absent = no answer on I2C; stuck = the bus hangs (the firmware times out)."""
         with self._lock:
             if mm is not None:
                 self.sonar_mm = int(mm)
             if present is not None:
                 self.sonar_present = bool(present)
+            if stuck is not None:
+                self.sonar_stuck = bool(stuck)
 
     def perturb(self, wheel: int, ticks: int) -> None:
         with self._lock:
@@ -206,6 +210,8 @@ class Emulator:
                 "rgb": [list(c) for c in self.rgb],
                 "sonar_mm": self.sonar_mm,
                 "sonar_present": self.sonar_present,
+                "sonar_stuck": self.sonar_stuck,
+                "last_reset_ms": self._ms(self._last_reset),
                 "sonar_rgb": self._sonar_rgb_state(),
                 "resets": self.resets,
                 "rx_last_ms": self._ms(self._rx_last),
@@ -257,6 +263,9 @@ class Emulator:
     # ------------------------------------------------------------------ firmware behaviour
 
     def _boot(self, cause: int) -> None:
+        if self._running and self._thread is not None:  # not the power-on boot
+            self.resets += 1
+            self._last_reset = time.monotonic()
         self.fw = FirmwareState()
         self._sonar_at_boot = self.sonar_present  # IDENTIFY's capability, probed once at boot
         self._reset_cause = cause
@@ -418,7 +427,7 @@ class Emulator:
         elif isinstance(msg, m.ResetEncoders):
             for i, w in enumerate(self.wheels):
                 if msg.mask & (1 << i):
-                    w.position = 0.0
+                    w.offset = w.position
         elif isinstance(msg, m.Buzzer):
             if msg.freq_hz > 20000:
                 return m.Result.RANGE
@@ -457,11 +466,15 @@ class Emulator:
             self.fw.shutdown = m.ShutdownReason.HOST_ESTOP
 
     def _check_sonar(self, now: float) -> None:
-        status = m.SonarStatus.ABSENT if not self.sonar_present else (
-            m.SonarStatus.OK if 0 <= self.sonar_mm <= m.SONAR_MAX_MM else m.SonarStatus.OUT_OF_RANGE)
+        if not self.sonar_present:
+            status = m.SonarStatus.ABSENT
+        elif self.sonar_stuck:
+            status = m.SonarStatus.TIMEOUT
+        else:
+            status = m.SonarStatus.OK if 0 <= self.sonar_mm <= m.SONAR_MAX_MM else m.SonarStatus.OUT_OF_RANGE
         if status != self._sonar_status:
-            # ABSENT is a fault of the bus; OUT_OF_RANGE is a reading, not a fault.
-            if status == m.SonarStatus.ABSENT:
+            # ABSENT/TIMEOUT are faults of the bus; OUT_OF_RANGE is a reading, not a fault.
+            if status in (m.SonarStatus.ABSENT, m.SonarStatus.TIMEOUT):
                 self._send_error(m.ErrorCode.SONAR_FAULT, 1, now)
             self._sonar_status = status
 
@@ -489,13 +502,11 @@ class Emulator:
     def _telemetry_msg(self, key: str, now: float):
         if key == "enc":
             return m.Encoders(t_us=self._t_us(now), wheels=tuple(
-                m.EncodersWheel(int(w.position), int(max(-32768, min(32767, w.speed)))) for w in self.wheels))
+                m.EncodersWheel(int(w.position - w.offset), int(max(-32768, min(32767, w.speed))))
+                for w in self.wheels))
         if key == "sonar":
-            if not self.sonar_present:
-                return m.Sonar(t_ms=self.now_ms(), mm=0, status=m.SonarStatus.ABSENT)
-            mm = self.sonar_mm
-            status = m.SonarStatus.OK if 0 <= mm <= m.SONAR_MAX_MM else m.SonarStatus.OUT_OF_RANGE
-            return m.Sonar(t_ms=self.now_ms(), mm=max(0, min(0xFFFF, mm)), status=status)
+            mm = self.sonar_mm if self._sonar_status in (m.SonarStatus.OK, m.SonarStatus.OUT_OF_RANGE) else 0
+            return m.Sonar(t_ms=self.now_ms(), mm=max(0, min(0xFFFF, mm)), status=self._sonar_status)
         fw = self.fw
         flags = (1 if fw.deadman_stopped else 0) | (2 if any(w.pwm or w.target_tps for w in self.wheels) else 0)
         flags |= 4 if self._sonar_status == m.SonarStatus.OK else 0

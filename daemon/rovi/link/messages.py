@@ -399,7 +399,6 @@ class SetRgb:
         extra = len(payload) - cls.FIXED_SIZE
         if extra < 0 or extra % cls.ITEM_SIZE or extra // cls.ITEM_SIZE > cls.MAX_ITEMS:
             raise ValueError(f'SET_RGB: bad payload length {len(payload)}')
-        head = cls._FMT.unpack_from(payload, 0)
         return cls(pixels=tuple(SetRgbPixel(*v) for v in cls._ITEM_FMT.iter_unpack(payload[cls.FIXED_SIZE:])))
 
 
@@ -432,7 +431,6 @@ class SetServos:
         extra = len(payload) - cls.FIXED_SIZE
         if extra < 0 or extra % cls.ITEM_SIZE or extra // cls.ITEM_SIZE > cls.MAX_ITEMS:
             raise ValueError(f'SET_SERVOS: bad payload length {len(payload)}')
-        head = cls._FMT.unpack_from(payload, 0)
         return cls(servos=tuple(SetServosServo(*v) for v in cls._ITEM_FMT.iter_unpack(payload[cls.FIXED_SIZE:])))
 
 

@@ -480,9 +480,12 @@ class Session:
         self.stats.rto_ms = self._rto.rto * 1000
 
     def _on_ack(self, msg: m.Ack, now: float) -> None:
-        self._results[msg.cmd_seq] = msg.result
-        if len(self._results) > 256:
-            self._results.pop(next(iter(self._results)))
+        # OUT_OF_ORDER and DUPLICATE say nothing final about the command: the first means it
+        # will be retransmitted, the second that its real result came (or was lost) earlier.
+        if msg.result not in (m.Result.OUT_OF_ORDER, m.Result.DUPLICATE):
+            self._results[msg.cmd_seq] = msg.result
+            if len(self._results) > 256:
+                self._results.pop(next(iter(self._results)))
         if msg.result == m.Result.OUT_OF_ORDER:
             if self._pending and now - self._last_fast_retransmit > self._rto.rto / 2:
                 self._last_fast_retransmit = now
