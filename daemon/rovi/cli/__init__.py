@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import importlib.util
 import sys
 
 from rovi import __version__
@@ -25,8 +24,6 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMANDS:
         # Each sub-command module is imported only to register its arguments; heavy imports
         # (OpenCV, serial) stay inside the command functions so `rovi --help` is fast.
-        if importlib.util.find_spec(f"rovi.cli.{name}") is None:
-            continue
         importlib.import_module(f"rovi.cli.{name}").register(sub)
     return parser
 
