@@ -19,6 +19,8 @@
 
 using namespace rovi;
 
+// Not frame_encode(): that refuses payloads whose length does not fit the message, and the
+// fuzzer wants good-CRC frames of any length to reach the link's BAD_LENGTH path.
 static void push_frame(uint8_t id, uint8_t seq, const uint8_t* p, uint8_t len) {
   const MsgInfo* info = find_message(id);
   uint8_t raw[MAX_PAYLOAD + 4], wire[MAX_WIRE_FRAME];
