@@ -78,9 +78,9 @@ def cobs_decode(data: bytes) -> bytes | None:
     return bytes(out)
 
 
-def encode_frame(msg, seq: int) -> bytes:
-    """Wire bytes for one message: COBS block + delimiter."""
-    body = bytes((msg.ID, seq & 0xFF)) + msg.payload()
+def encode_frame(msg, seq: int, payload: bytes | None = None) -> bytes:
+    """Wire bytes for one message: COBS block + delimiter (``payload`` if already encoded)."""
+    body = bytes((msg.ID, seq & 0xFF)) + (msg.payload() if payload is None else payload)
     crc = crc16(body + bytes((msg.CRC_EXTRA,)))
     return cobs_encode(body + bytes((crc & 0xFF, crc >> 8))) + b"\x00"
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 from rovi.errors import LinkClosed, LinkError, LinkTimeout, SchemaMismatch
 from rovi.link import messages as m
-from rovi.link.framing import DecoderStats, Frame, FrameDecoder, encode_frame
+from rovi.link.framing import OVERHEAD, DecoderStats, Frame, FrameDecoder, encode_frame
 from rovi.link.transport import Transport
 
 log = logging.getLogger("rovi.link")
@@ -119,6 +119,7 @@ class Session:
             status_period_ms=status_period_ms,
         )
         self.handshake_timeout_s = handshake_timeout_s
+        self._handshake_timeout_s = handshake_timeout_s  # of the handshake under way
         self.reconnect = reconnect
         self.stats = LinkStats()
         self.identify: m.Identify | None = None
@@ -169,19 +170,12 @@ class Session:
         self.transport.open()
         self._running = True
         self._thread = threading.Thread(target=self._io_loop, name="rovi-link", daemon=True)
-        with self._lock:
-            self._begin_handshake(deadline=time.monotonic() + self.handshake_timeout_s)
         self._thread.start()
-        if not self._handshake_done.wait(self.handshake_timeout_s + 1.0):
-            self._handshake_error = self._handshake_error or LinkTimeout(
-                f"{self.transport.url}: no IDENTIFY within {self.handshake_timeout_s:.1f} s "
-                "(is the rovi firmware flashed and the baud rate right?)"
-            )
-        if self._handshake_error is not None:
-            error = self._handshake_error
+        try:
+            return self._handshake(self.handshake_timeout_s)
+        except LinkError:
             self.close(send_stop=False)
-            raise error
-        return self.identify
+            raise
 
     def close(self, send_stop: bool = True, timeout: float = 0.2) -> None:
         if send_stop and self.state == UP:
@@ -201,10 +195,12 @@ class Session:
         with self._lock:
             if self.state != UP:
                 return None
-            if not isinstance(msg, m.Stop) and not self._window_open(len(encode_frame(msg, 0)), block):
+            payload = msg.payload()
+            size = len(payload) + OVERHEAD
+            if not isinstance(msg, m.Stop) and not self._window_open(size, block):
                 return None
             seq = self._next_seq()
-            wire = encode_frame(msg, seq)
+            wire = encode_frame(msg, seq, payload)
             now = time.monotonic()
             self._pending.append(_Pending(seq, msg, wire, now, now))
             if isinstance(msg, m.SetMotors) and block:
@@ -240,14 +236,24 @@ class Session:
 
     def rehandshake(self, timeout: float | None = None) -> m.Identify:
         """Send HELLO again (clears a latched shutdown on the MCU) and wait until the link is up."""
-        timeout = self.handshake_timeout_s if timeout is None else timeout
+        return self._handshake(self.handshake_timeout_s if timeout is None else timeout)
+
+    def _handshake(self, timeout: float) -> m.Identify:
+        """HELLO until IDENTIFY or timeout (the I/O thread runs the retries and the deadline)."""
         with self._lock:
             self._handshake_done.clear()
             self._handshake_error = None
+            self._handshake_timeout_s = timeout
             self._begin_handshake(deadline=time.monotonic() + timeout)
-        if not self._handshake_done.wait(timeout + 1.0) or self.state != UP:
-            raise self._handshake_error or LinkTimeout(f"{self.transport.url}: no IDENTIFY within {timeout:.1f} s")
+        if not self._handshake_done.wait(timeout + 1.0):
+            self._handshake_error = self._handshake_error or self._no_identify()
+        if self._handshake_error is not None:
+            raise self._handshake_error
         return self.identify
+
+    def _no_identify(self) -> LinkTimeout:
+        return LinkTimeout(f"{self.transport.url}: no IDENTIFY within {self._handshake_timeout_s:.1f} s "
+                           "(is the rovi firmware flashed and the baud rate right?)")
 
     def ping(self, timeout: float = 0.5) -> float:
         nonce = int(time.monotonic_ns() & 0xFFFFFFFF)
@@ -514,10 +520,7 @@ class Session:
         with self._lock:
             if self.state == CONNECTING:
                 if self._handshake_deadline is not None and now > self._handshake_deadline:
-                    self._handshake_error = LinkTimeout(
-                        f"{self.transport.url}: no IDENTIFY within {self.handshake_timeout_s:.1f} s "
-                        "(is the rovi firmware flashed and the baud rate right?)"
-                    )
+                    self._handshake_error = self._no_identify()
                     self._handshake_done.set()
                     self._handshake_deadline = None
                     if self.identify is None:
