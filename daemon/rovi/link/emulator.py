@@ -95,7 +95,7 @@ class FirmwareState:
     deadman_stopped: bool = False
     mode: int = m.MotorMode.PWM
     pid: tuple = (0.2, 2.0, 0.0, 0.02)  # the firmware's PID_DEFAULT_* until SET_PID
-    counters: dict = field(default_factory=lambda: dict(bad_crc=0, bad_frame=0, rx_overruns=0, dropped=0, deadman_trips=0))
+    counters: dict = field(default_factory=lambda: dict(rx_overruns=0, dropped=0, deadman_trips=0))
 
 
 class Emulator:
@@ -218,7 +218,7 @@ class Emulator:
                 "motors_changed_ms": [self._ms(t) for t in self._motor_changed],
                 "shutdown_reason": int(self.fw.shutdown),
                 "deadman_trips": self.fw.counters["deadman_trips"],
-                "counters": dict(self.fw.counters),
+                "counters": self._counters(),
             }
 
     def _ms(self, t: float) -> float:
@@ -309,20 +309,15 @@ class Emulator:
             self._flush_out(now)
 
     def _iteration(self, data: bytes, now: float) -> None:
-        before = self._decoder.stats
-        bad_crc, bad_frame = before.bad_crc, before.bad_cobs + before.bad_length + before.unknown_id + before.oversize
-        unknown, bad_length = before.unknown_id, before.bad_length
-        frames = self._decoder.feed(data)
         st = self._decoder.stats
+        unknown, bad_length = st.unknown_id, st.bad_length
+        frames = self._decoder.feed(data)
         if data:
             self._rx_last = now
         if st.unknown_id != unknown:
             self._send_error(m.ErrorCode.UNKNOWN_MESSAGE, self._decoder.last_rejected_id, now)
         if st.bad_length != bad_length:
             self._send_error(m.ErrorCode.BAD_LENGTH, self._decoder.last_rejected_id, now)
-        c = self.fw.counters
-        c["bad_crc"] = min(0xFFFF, c["bad_crc"] + st.bad_crc - bad_crc)
-        c["bad_frame"] = min(0xFFFF, c["bad_frame"] + st.bad_cobs + st.bad_length + st.unknown_id + st.oversize - bad_frame)
         acks: list[m.Ack] = []
         for frame in frames:
             self.fw.last_valid_rx = now
@@ -511,7 +506,7 @@ class Emulator:
         flags = (1 if fw.deadman_stopped else 0) | (2 if any(w.pwm or w.target_tps for w in self.wheels) else 0)
         flags |= 4 if self._sonar_status == m.SonarStatus.OK else 0
         return m.Status(uptime_ms=self.now_ms(), shutdown_reason=fw.shutdown, flags=flags,
-                        loop_max_us=int(LOOP_S * 1e6), **fw.counters)
+                        loop_max_us=int(LOOP_S * 1e6), **self._counters())
 
     def _step_model(self, now: float) -> None:
         dt = now - self._last_step if self._last_step else 0.0
@@ -604,6 +599,12 @@ class Emulator:
             return
         self._error_sent[code] = now
         self._send(m.Error(code=code, detail=detail & 0xFFFF))
+
+    def _counters(self) -> dict:
+        """STATUS counters: the frame errors come from the decoder, made anew at each boot."""
+        st = self._decoder.stats
+        return {"bad_crc": min(0xFFFF, st.bad_crc), "bad_frame": min(0xFFFF, st.errors - st.bad_crc),
+                **self.fw.counters}
 
     def _bump(self, counter: str) -> None:
         self.fw.counters[counter] = min(0xFFFF, self.fw.counters[counter] + 1)
