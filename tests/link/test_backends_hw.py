@@ -257,8 +257,7 @@ def test_watchdog_resets_a_hung_loop_and_the_host_recovers(backend, robot_on):
 def test_watchdog_fires_one_timeout_after_the_loop_stops(backend):
     # Past setup(): a hang before the watchdog is enabled is never recovered, on a real board too.
     assert wait_until(lambda: backend.state()["t_ms"] > 200, 2)
-    t_hang = backend.state()["t_ms"]
-    backend.command({"cmd": "hang"})
+    t_hang = backend.command({"cmd": "hang"})["t_ms"]  # the backend's own time of the hang
     assert wait_until(lambda: backend.state()["resets"] == 1, 3)
     state = backend.state()
     if "last_reset_ms" not in state:

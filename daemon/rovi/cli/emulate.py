@@ -77,7 +77,7 @@ def handle(emu, cmd: dict) -> dict:
     elif name == "perturb":
         emu.perturb(int(cmd["wheel"]), int(cmd["ticks"]))
     elif name == "hang":
-        emu.hang()
+        return {"ok": True, "t_ms": emu.hang()}
     elif name == "reset":
         emu.simulate_reset()
     elif name == "silent":

@@ -25,7 +25,7 @@ LOOP_S = 0.001  # model step; the firmware's loop is faster, 1 ms is enough for 
 MOTOR_TAU_S = 0.08  # first-order time constant of wheel speed
 MAX_TICKS_PER_S = 1500.0  # wheel speed at PWM 255
 ERROR_INTERVAL_S = 0.1  # the firmware's LINK_ERROR_INTERVAL_MS
-WATCHDOG_S = 0.25  # the firmware's WATCHDOG_TIMEOUT (WDTO_250MS): a hung loop resets after this long
+WATCHDOG_S = 0.256  # WDTO_250MS: 32768 cycles of the AVR's 128 kHz watchdog oscillator
 BOARD = "emulator"
 FW_VERSION = (0, 1, 0)
 
@@ -177,11 +177,15 @@ class Emulator:
         with self._lock:
             self._boot(cause)
 
-    def hang(self) -> None:
-        """A hung loop: nothing runs until the watchdog resets the board (as the AVR's would)."""
+    def hang(self) -> float:
+        """A hung loop: nothing runs until the watchdog resets the board (as the AVR's would).
+
+        Returns the emulator time (ms) of the hang, as the simavr harness's reply does."""
         with self._lock:
             # Outputs freeze where they were, as on a real hang, until the watchdog fires.
-            self._hang_until = time.monotonic() + WATCHDOG_S
+            now = time.monotonic()
+            self._hang_until = now + WATCHDOG_S
+            return self._ms(now)
 
     def set_sonar(self, mm: int | None = None, present: bool | None = None, stuck: bool | None = None) -> None:
         """Distance; absent = no answer on I2C; stuck = the bus hangs (the firmware times out)."""
