@@ -69,5 +69,7 @@ def open_source(cfg: CameraConfig) -> FrameSource:
     if cfg.source == "images":
         from rovi.capture.files import ImageDirSource
         return ImageDirSource(cfg)
+    if cfg.source == "world":
+        raise ValueError("camera.source world is built from the whole config: rovi.capture.world.WorldSource")
     from rovi.capture.synthetic import SyntheticSource
     return SyntheticSource(cfg)

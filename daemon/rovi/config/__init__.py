@@ -29,7 +29,7 @@ SECTIONS: dict[str, type] = {
     "stats": StatsConfig,
     "pipeline": PipelineConfig,
 }
-TOP_LEVEL = ("camera", "detectors", "behaviours", "link", "robot", "pid", "logging", "stats", "pipeline")
+TOP_LEVEL = ("camera", "detectors", "behaviours", "link", "robot", "pid", "logging", "stats", "pipeline", "world")
 
 
 @dataclass
@@ -42,6 +42,7 @@ class Config:
     logging: LoggingConfig = field(default_factory=LoggingConfig)
     stats: StatsConfig = field(default_factory=StatsConfig)
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    world: Any = None  # rovi.world.config.WorldConfig when the config has a world: section
     detectors: list = field(default_factory=list)  # rovi.vision.base.Detector instances, config order
     behaviours: list = field(default_factory=list)  # rovi.motion.behaviour.Behaviour instances, config order
 
@@ -70,6 +71,13 @@ def from_source(src: Source) -> Config:
         value = build(cls, data.get(name), (name,), ctx)
         sections[name] = cls() if is_invalid(value) else value
     config = Config(source=src.name, **sections)
+    if "world" in data or config.camera.source == "world":
+        from rovi.world.config import WorldConfig  # the simulated world is optional: imported only when used
+
+        world = build(WorldConfig, data.get("world"), ("world",), ctx)
+        config.world = WorldConfig() if is_invalid(world) else world
+        if config.camera.source == "world" and not is_invalid(world) and config.world.file is None:
+            ctx.problem(("world",), "camera.source world needs world.file (a world file)")
 
     raw_detectors = data.get("detectors")
     if raw_detectors is not None and not isinstance(raw_detectors, dict):

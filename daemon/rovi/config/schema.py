@@ -36,7 +36,7 @@ class SceneConfig:
 
 @dataclass
 class CameraConfig:
-    source: Literal["v4l2", "video", "images", "synthetic"] = "v4l2"
+    source: Literal["v4l2", "video", "images", "synthetic", "world"] = opt("v4l2", doc="world: render the world: section")
     device: str = opt("/dev/video0", doc="V4L2 device; prefer /dev/v4l/by-id/...")
     path: str | None = opt(None, doc="video file (source: video) or image folder (source: images)")
     fourcc: Literal["MJPG", "YUYV"] = "MJPG"

@@ -83,6 +83,9 @@ class Daemon:
             self.source.close()
             raise
         self.link_state = self.robot.state
+        attach = getattr(self.source, "attach", None)
+        if callable(attach):  # a simulated world drives the physics of the backend the link opened
+            attach(self.robot)
         ident = self.robot.identify
         channels = ident.motors if ident is not None else 4
         if max(cfg.robot.motor_map) >= channels:
