@@ -14,6 +14,9 @@ ROOT = Path(__file__).resolve().parent
 SHIPPED = {  # source glob (top level) -> destination inside the package
     "thresholds/*.yaml": "rovi/data/thresholds",
     "examples/*.yaml": "rovi/data/examples",
+    "examples/sim/*.yaml": "rovi/data/examples/sim",
+    "examples/worlds/*.yaml": "rovi/data/examples/worlds",
+    "examples/scenarios/*.yaml": "rovi/data/examples/scenarios",
 }
 
 

@@ -70,6 +70,14 @@ def open_source(cfg: CameraConfig) -> FrameSource:
         from rovi.capture.files import ImageDirSource
         return ImageDirSource(cfg)
     if cfg.source == "world":
-        raise ValueError("camera.source world is built from the whole config: rovi.capture.world.WorldSource")
+        raise ValueError("camera.source world is built from the whole config: use source_for(config)")
     from rovi.capture.synthetic import SyntheticSource
     return SyntheticSource(cfg)
+
+
+def source_for(config) -> FrameSource:
+    """The source of a whole daemon config: the world needs its world:, robot: and camera: sections."""
+    if config.camera.source == "world":
+        from rovi.capture.world import WorldSource
+        return WorldSource(config)
+    return open_source(config.camera)

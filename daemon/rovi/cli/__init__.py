@@ -12,7 +12,7 @@ import sys
 from rovi import __version__
 from rovi.errors import ConfigError, RoviError
 
-COMMANDS = ("run", "check", "detect", "link", "emulate", "sim", "bench", "qr")
+COMMANDS = ("run", "check", "detect", "link", "emulate", "sim", "bench", "qr", "world")
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 

@@ -58,47 +58,10 @@ def _control_loop(emu, done: threading.Event) -> None:
         if not line:
             continue
         try:
-            reply = handle(emu, json.loads(line))
+            reply = emu.control(json.loads(line))
         except (ValueError, KeyError, TypeError, IndexError) as exc:
             reply = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
         print(json.dumps(reply), flush=True)
         if reply.get("quit"):
             break
     done.set()  # stdin closed or quit: nobody can control us any more
-
-
-def handle(emu, cmd: dict) -> dict:
-    """One control command → one reply (the same protocol the simavr harness speaks)."""
-    name = cmd["cmd"]
-    if name == "state":
-        return {"ok": True, **emu.state()}
-    if name == "sonar":
-        emu.set_sonar(mm=cmd.get("mm"), present=cmd.get("present"), stuck=cmd.get("stuck"))
-    elif name == "perturb":
-        emu.perturb(int(cmd["wheel"]), int(cmd["ticks"]))
-    elif name == "hang":
-        return {"ok": True, "t_ms": emu.hang()}
-    elif name == "reset":
-        emu.simulate_reset()
-    elif name == "silent":
-        emu.faults.silent = bool(cmd.get("on", True))
-    elif name == "faults":
-        for key in ("drop_in", "corrupt_in", "drop_out", "corrupt_out", "delay_ms"):
-            if key in cmd:
-                setattr(emu.faults, key, float(cmd[key]))
-    elif name == "log":
-        return {"ok": True, "received": [
-            {"t": r.t, "seq": r.seq, "name": r.msg.NAME, "result": r.result, "fields": _fields(r.msg)}
-            for r in list(emu.received)[-int(cmd.get("last", 1000)):]],
-            "motors": [{"t": t, "pwm": list(pwm)} for t, pwm in list(emu.motor_log)]}
-    elif name == "quit":
-        return {"ok": True, "quit": True}
-    else:
-        return {"ok": False, "error": f"unknown command {name!r}"}
-    return {"ok": True}
-
-
-def _fields(msg) -> dict:
-    import dataclasses
-
-    return json.loads(json.dumps(dataclasses.asdict(msg)))

@@ -10,6 +10,8 @@ the reference.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
 import random
 import select
@@ -234,6 +236,39 @@ class Emulator:
             return {"mode": 0, "rgb1": [0, 0, 0], "rgb2": [0, 0, 0], "cycles": [0] * 6}
         return {"mode": s.mode, "rgb1": [s.r1, s.g1, s.b1], "rgb2": [s.r2, s.g2, s.b2],
                 "cycles": [s.cycle_r1, s.cycle_g1, s.cycle_b1, s.cycle_r2, s.cycle_g2, s.cycle_b2]}
+
+
+    # ------------------------------------------------------------------ control protocol
+
+    def control(self, cmd: dict) -> dict:
+        """One JSON-lines control command -> one reply (``rovi emulate``'s stdin; the simavr harness speaks the same)."""
+        name = cmd["cmd"]
+        if name == "state":
+            return {"ok": True, **self.state()}
+        if name == "sonar":
+            self.set_sonar(mm=cmd.get("mm"), present=cmd.get("present"), stuck=cmd.get("stuck"))
+        elif name == "perturb":
+            self.perturb(int(cmd["wheel"]), int(cmd["ticks"]))
+        elif name == "hang":
+            return {"ok": True, "t_ms": self.hang()}
+        elif name == "reset":
+            self.simulate_reset()
+        elif name == "silent":
+            self.faults.silent = bool(cmd.get("on", True))
+        elif name == "faults":
+            for key in ("drop_in", "corrupt_in", "drop_out", "corrupt_out", "delay_ms"):
+                if key in cmd:
+                    setattr(self.faults, key, float(cmd[key]))
+        elif name == "log":
+            return {"ok": True, "received": [
+                {"t": r.t, "seq": r.seq, "name": r.msg.NAME, "result": r.result, "fields": _fields(r.msg)}
+                for r in list(self.received)[-int(cmd.get("last", 1000)):]],
+                "motors": [{"t": t, "pwm": list(pwm)} for t, pwm in list(self.motor_log)]}
+        elif name == "quit":
+            return {"ok": True, "quit": True}
+        else:
+            return {"ok": False, "error": f"unknown command {name!r}"}
+        return {"ok": True}
 
     # ------------------------------------------------------------------ assertion helpers
 
@@ -628,3 +663,7 @@ def _mangle(data: bytes, drop: float, corrupt: float, rng: random.Random) -> byt
             byte ^= 1 << rng.randrange(8)
         out.append(byte)
     return bytes(out)
+
+
+def _fields(msg) -> dict:
+    return json.loads(json.dumps(dataclasses.asdict(msg)))

@@ -16,7 +16,7 @@ import threading
 import time
 from typing import Callable
 
-from rovi.capture import open_source
+from rovi.capture import source_for
 from rovi.capture.thread import CaptureThread, LatestSlot
 from rovi.config import Config
 from rovi.errors import CaptureError, RoviError
@@ -50,7 +50,7 @@ class Daemon:
         self.config = config
         self.notifier = notifier or Notifier()
         self.robot_factory = robot_factory
-        self.source = source or open_source(config.camera)
+        self.source = source or source_for(config)
         self.slot = LatestSlot()
         self.stats = PipelineStats()
         self.robot = None
@@ -83,9 +83,6 @@ class Daemon:
             self.source.close()
             raise
         self.link_state = self.robot.state
-        attach = getattr(self.source, "attach", None)
-        if callable(attach):  # a simulated world drives the physics of the backend the link opened
-            attach(self.robot)
         ident = self.robot.identify
         channels = ident.motors if ident is not None else 4
         if max(cfg.robot.motor_map) >= channels:
@@ -102,6 +99,9 @@ class Daemon:
         self.pool = DetectorPool(cfg.detectors, cfg.workers)
         self.pipeline = Pipeline(self.slot, self.pool, cfg.behaviours, Arbiter(cfg.robot, cfg.pid, channels, kinematics),
                                  self.actuator, self.stats, cfg.pipeline, Odometry(kinematics))
+        attach = getattr(self.source, "attach", None)
+        if callable(attach):  # a simulated world drives the physics of the backend the link opened
+            attach(self.robot, self.pipeline.odometry)
         self.capture.start()
         self.pipeline.start()
         self.notifier.notify(READY=1, STATUS=self.status_text())

@@ -1,0 +1,39 @@
+"""``camera.source: world``: frames rendered from the simulated world (rovi.world) at the true pose.
+
+The source owns the world: the daemon hands it the robot once the link is up (``attach``), and
+from then on the world's physics runs on that backend, closing the loop through the real stack.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rovi.capture import FrameSource, Pacer
+from rovi.world.model import load_world
+from rovi.world.sim import WorldSim
+
+
+class WorldSource(FrameSource):
+    def __init__(self, config):
+        super().__init__(config.camera)
+        self.world_cfg = config.world
+        self.sim = WorldSim(load_world(config.world.file), config.world, config.robot, config.camera)
+        self._pacer: Pacer | None = None
+
+    def describe(self) -> str:
+        c = self.cfg
+        return f"world {self.world_cfg.file}, {c.width}x{c.height} @ {c.fps:g} fps"
+
+    def open(self) -> None:
+        self._pacer = Pacer(self.cfg.fps, self.cfg.realtime)
+        self.sim.start()
+
+    def read(self) -> np.ndarray:
+        self._pacer.wait()
+        return self.sim.frame()
+
+    def attach(self, robot, odometry=None) -> None:
+        self.sim.attach(robot, odometry)
+
+    def close(self) -> None:
+        self.sim.stop()

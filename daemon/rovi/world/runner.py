@@ -1,0 +1,163 @@
+"""``rovi world run``: the unchanged daemon, closed loop in a world, judged by a scenario's criteria.
+
+The daemon is the one ``rovi run`` starts (same Daemon, same pipeline); only its config is
+adjusted: the link goes to the chosen backend (the Python emulator or the real firmware in
+simavr), the camera renders the scenario's world, and the truth log is kept for the metrics.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rovi.config import Config, load_config
+from rovi.errors import ConfigError
+from rovi.world.metrics import Run, evaluate
+from rovi.world.scenario import Scenario
+
+log = logging.getLogger("rovi.world")
+
+
+@dataclass
+class Result:
+    scenario: str
+    backend: str
+    seed: int
+    passed: bool
+    criteria: list[dict]
+    world_s: float
+    figures: dict = field(default_factory=dict)
+    plot: str | None = None
+    error: str | None = None
+
+    def to_json(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if v is not None}
+
+
+def scenario_config(scenario: Scenario, backend: str, seed: int | None = None, log_path: str | None = None) -> Config:
+    config = load_config(scenario.config)
+    if config.camera.source != "world" or config.world is None:
+        raise ConfigError(f"{scenario.config}:1: camera.source: a scenario's config needs source: world")
+    config.link.port = backend
+    config.world.file = str(Path(scenario.world).resolve())
+    if scenario.start is not None:
+        config.world.start = list(scenario.start)
+    seed = seed if seed is not None else scenario.seed
+    if seed is not None:
+        config.world.seed = seed
+    config.world.log = log_path
+    return config
+
+
+class _Recorder:
+    """Frames as the daemon saw them, to an MP4, without slowing the capture thread much."""
+
+    def __init__(self, path: str, fps: float, size: tuple[int, int]):
+        import cv2
+
+        self.writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
+        if not self.writer.isOpened():
+            raise ConfigError(f"{path}:1: video: cannot write an MP4 here")
+
+    def wrap(self, source) -> None:
+        read = source.read
+
+        def read_and_record():
+            frame = read()
+            self.writer.write(frame)
+            return frame
+
+        source.read = read_and_record
+
+    def close(self) -> None:
+        self.writer.release()
+
+
+def run_scenario(scenario: Scenario, backend: str = "emulator", seed: int | None = None, plot: str | None = None,
+                 video: str | None = None, log_path: str | None = None, duration_s: float | None = None) -> Result:
+    from rovi.capture.world import WorldSource
+    from rovi.service.daemon import Daemon
+
+    config = scenario_config(scenario, backend, seed, log_path)
+    source = WorldSource(config)
+    timings: list[float] = []
+    render = source.sim.frame
+
+    def timed_frame():
+        t0 = time.perf_counter()
+        frame = render()
+        timings.append((time.perf_counter() - t0) * 1000)
+        return frame
+
+    source.sim.frame = timed_frame
+    recorder = None
+    if video:
+        recorder = _Recorder(video, config.camera.fps, (config.camera.width, config.camera.height))
+        recorder.wrap(source)
+    daemon = Daemon(config, source=source)
+    if threading.current_thread() is threading.main_thread():
+        daemon.install_signal_handlers()
+    duration = duration_s or scenario.duration_s
+    error = None
+    try:
+        daemon.start()
+        status = daemon.run(duration=duration)
+        if status != 0:
+            error = f"daemon exited {status} ({daemon.exit_reason})"
+    finally:
+        if recorder is not None:
+            recorder.close()
+    sim = source.sim
+    if sim.error and not error:
+        error = f"world: {sim.error}"
+    if daemon.exit_reason not in ("duration", "") and not error:
+        error = f"stopped early: {daemon.exit_reason}"
+    run = Run(sim.records, sim.events, sim.collisions, sim.world, config)
+    criteria = evaluate(run, scenario.criteria)
+    world_s = sim.records[-1]["t"] if sim.records else 0.0
+    stats = daemon.stats.summary(daemon.slot.dropped, reset_rate=False)
+    figures = {
+        "frames": stats.frames,
+        "latency_p99_ms": round(stats.p99_ms, 2),
+        "render_ms_p50": round(float(np.percentile(timings, 50)), 2) if timings else None,
+        "render_ms_p99": round(float(np.percentile(timings, 99)), 2) if timings else None,
+        "physics_steps": sim.steps,
+        "physics_hz": round(sim.steps / world_s, 1) if world_s else 0.0,
+        "physics_late": sim.late_steps,
+        "collisions": len(sim.collisions),
+        "distance_m": round(sim.plant.distance_m, 3),
+        "final_pose": [round(sim.plant.pose.x, 3), round(sim.plant.pose.y, 3),
+                       round(math.degrees(sim.plant.pose.theta), 1)],
+        "events": len(sim.events),
+    }
+    if sim.records and sim.records[-1].get("odo"):
+        last = sim.records[-1]
+        figures["odometry_error_m"] = round(math.hypot(last["odo"][0] - last["x"], last["odo"][1] - last["y"]), 4)
+    result = Result(scenario.name, backend, config.world.seed, error is None and all(c["ok"] for c in criteria),
+                    criteria, round(world_s, 2), figures, error=error)
+    if plot:
+        write_plot(plot, sim.world, sim.records, sim.events, sim.collisions,
+                   f"{scenario.name} on {backend}, seed {config.world.seed}: {'PASS' if result.passed else 'FAIL'}")
+        result.plot = plot
+    return result
+
+
+def write_plot(path: str, world, records, events, collisions, title: str = "") -> None:
+    import cv2
+
+    from rovi.world.plot import draw
+
+    if not cv2.imwrite(path, draw(world, records, events, collisions, title)):
+        raise ConfigError(f"{path}:1: plot: cannot write the PNG")
+
+
+def read_log(path: str) -> list[dict]:
+    with open(path, encoding="utf-8") as f:
+        return [json.loads(line) for line in f if line.strip()]

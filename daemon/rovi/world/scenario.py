@@ -1,0 +1,103 @@
+"""A scenario: a world file, a daemon config, a duration and pass criteria with units.
+
+    description: colour tracking turns to a still ball
+    world: ../worlds/ball_still.yaml     # paths relative to this file
+    config: ../world_color_track.yaml
+    duration_s: 15
+    criteria:
+      - {metric: target_offset_x, target: ball, stat: final, max: 0.10}
+      - {metric: collisions, max: 0}
+
+Metric names and what their numbers mean are in ``rovi.world.metrics`` (``rovi world list --metrics``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from rovi.config.fields import Context, build, is_invalid, opt
+from rovi.config.loader import KeyPath, load_file
+from rovi.errors import ConfigError
+
+STATS = ("final", "mean", "max", "min", "p50", "p90", "p95", "p99", "sum", "count")
+
+
+@dataclass
+class Criterion:
+    metric: str
+    target: str | None = opt(None, doc="the named object the metric is about")
+    stat: Literal["final", "mean", "max", "min", "p50", "p90", "p95", "p99", "sum", "count"] = "final"
+    after_s: float = opt(0.0, lo=0.0, hi=36000.0, doc="only records from this world time on")
+    until_s: float | None = opt(None, lo=0.0, hi=36000.0)
+    min: float | None = None
+    max: float | None = None
+    args: dict[str, Any] = opt(factory=dict, doc="metric-specific arguments")
+
+    def validate(self, ctx: Context, path: KeyPath) -> None:
+        from rovi.world.metrics import METRICS
+
+        if self.metric not in METRICS:
+            ctx.problem(path + ("metric",), f"unknown metric (known: {', '.join(sorted(METRICS))})")
+        if self.min is None and self.max is None:
+            ctx.problem(path, "needs min or max (a criterion that cannot fail is no criterion)")
+
+    @property
+    def label(self) -> str:
+        parts = [self.metric] + ([self.target] if self.target else []) + ([self.stat] if self.stat != "final" else [])
+        return ":".join(parts)
+
+
+@dataclass
+class Scenario:
+    world: str = opt(path="file", doc="the world file")
+    config: str = opt(path="file", doc="the daemon config (camera.source world)")
+    duration_s: float = opt(20.0, lo=1.0, hi=3600.0, doc="world time the scenario runs")
+    criteria: list[Criterion] = opt(factory=list)
+    description: str = ""
+    seed: int | None = opt(None, lo=0, doc="default seed (the daemon config's world.seed otherwise)")
+    start: list[float] | None = opt(None, lo=-360.0, hi=360.0, doc="[x, y, heading_deg]: overrides world.start")
+    backends: list[Literal["emulator", "simavr"]] = opt(factory=lambda: ["emulator", "simavr"],
+                                                        doc="backends it is meant to pass on")
+    name: str = opt("", doc="set by the loader: the file's stem")
+
+    def validate(self, ctx: Context, path: KeyPath) -> None:
+        if not self.criteria:
+            ctx.problem(path + ("criteria",), "needs at least one criterion")
+        if self.start is not None and len(self.start) != 3:
+            ctx.problem(path + ("start",), "needs [x, y, heading_deg]")
+
+
+def scenario_dirs() -> list[Path]:
+    from rovi.resources import data_dir
+
+    try:
+        return [data_dir("examples") / "scenarios"]
+    except FileNotFoundError:
+        return []
+
+
+def find_scenario(name: str) -> Path:
+    """A path, or the name of a shipped scenario (``examples/scenarios/NAME.yaml``)."""
+    p = Path(name)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        return p
+    for d in scenario_dirs():
+        candidate = d / f"{name}.yaml"
+        if candidate.is_file():
+            return candidate
+    known = ", ".join(s.stem for d in scenario_dirs() for s in sorted(d.glob("*.yaml")))
+    raise ConfigError(f"{name}:1: scenario: not found (shipped: {known or 'none'})")
+
+
+def load_scenario(name: str) -> Scenario:
+    path = find_scenario(name)
+    src = load_file(path)
+    ctx = Context(src.locate, Path(src.name).resolve().parent)
+    ctx.problems.extend(src.problems)
+    scenario = build(Scenario, src.data, (), ctx)
+    if ctx.problems or is_invalid(scenario):
+        raise ConfigError(ctx.problems or [f"{src.name}:1: scenario: invalid"])
+    scenario.name = path.stem
+    return scenario

@@ -1,0 +1,226 @@
+"""The live world: a physics thread on the backend's control channel, and the camera's frames.
+
+Each physics step (``world.physics_hz``, paced to the wall clock as simavr needs) fires due
+events, reads the backend's ``state`` (physical wheel counts, servo pulses, buzzer, LEDs),
+advances the plant, writes the sonar's true distance back with ``sonar`` and appends one truth
+record. ``frame()`` renders what the camera sees at the current true pose. The backend is the
+Python emulator in-process (its ``control`` method) or a ``rovi emulate`` / ``rovi sim`` child
+(``BackendProcess.command``): the same JSON control protocol either way.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+from rovi.config.schema import CameraConfig, RobotConfig
+from rovi.errors import LinkError, RoviError
+from rovi.world.camera import CameraPose, camera_pose, intrinsics, project
+from rovi.world.config import WorldConfig
+from rovi.world.model import WorldFile
+from rovi.world.plant import Plant
+from rovi.world.timeline import Snapshot, Timeline
+
+log = logging.getLogger("rovi.world")
+
+
+class Channel:
+    """The backend's control protocol, whichever process it lives in."""
+
+    def __init__(self, backend: Any):
+        if hasattr(backend, "control"):  # rovi.link.emulator.Emulator, in this process
+            self._call: Callable[[dict], dict] = backend.control
+        elif hasattr(backend, "command"):  # rovi.link.control.BackendProcess
+            self._call = backend.command
+        else:
+            raise RoviError("camera.source world needs link.port emulator or simavr (a backend it can drive)")
+
+    def call(self, cmd: dict) -> dict:
+        reply = self._call(cmd)
+        if not reply.get("ok"):
+            raise LinkError(f"backend refused {cmd}: {reply.get('error', reply)}")
+        return reply
+
+
+class WorldSim:
+    def __init__(self, world: WorldFile, cfg: WorldConfig, robot: RobotConfig, camera: CameraConfig):
+        self.world, self.cfg, self.robot_cfg = world, cfg, robot
+        self.timeline = Timeline(world)
+        self.plant = Plant(robot, cfg, cfg.seed)
+        self.cam = intrinsics(camera.width, camera.height, cfg.camera)
+        self._renderer = None
+        self._lock = threading.Lock()
+        self._halt = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._channel: Channel | None = None
+        self._odometry = None
+        self._t0: float | None = None
+        self._servos: list[int] = []
+        self._sonar_sent: int | None = None
+        self.records: list[dict] = []
+        self.events: list[dict] = []
+        self.collisions: list[dict] = []
+        self.steps = 0
+        self.late_steps = 0
+        self.error: str | None = None
+        self._log_file = open(cfg.log, "w", encoding="utf-8") if cfg.log else None
+
+    # ------------------------------------------------------------------ time and camera
+
+    def now(self) -> float:
+        """World time: seconds since the backend was attached (0 before)."""
+        return 0.0 if self._t0 is None else time.monotonic() - self._t0
+
+    def snapshot(self, t: float | None = None) -> Snapshot:
+        return self.timeline.snapshot(self.now() if t is None else t)
+
+    def camera(self) -> CameraPose:
+        with self._lock:
+            p, servos = self.plant.pose, self._servos
+        pan = tilt = 0.0
+        pt = self.cfg.pan_tilt
+        if pt is not None:
+            def angle(servo: int, centre: int, per_rad: float) -> float:
+                pulse = servos[servo] if servo < len(servos) and servos[servo] else centre
+                return (pulse - centre) / per_rad
+            pan = angle(pt.pan_servo, pt.pan_center_us, pt.us_per_rad)
+            tilt = angle(pt.tilt_servo, pt.tilt_center_us, pt.tilt_us_per_rad or pt.us_per_rad)
+        return camera_pose(p.x, p.y, p.theta, self.cfg.camera, pan, tilt)
+
+    def frame(self) -> np.ndarray:
+        if self._renderer is None:
+            from rovi.world.render import Renderer  # OpenCV-heavy: only when a frame is wanted
+
+            self._renderer = Renderer(self.world, self.cam, self.cfg.image, self.cfg.seed)
+        t = self.now()
+        with self._lock:  # the timeline is advanced by the physics thread
+            snap = self.timeline.snapshot(t)
+        return self._renderer.render(self.camera(), snap)
+
+    def targets(self, snap: Snapshot, pose: CameraPose) -> dict[str, list]:
+        """Each named ball's centre in the image, normalised to -1..1 of the half-size, and if it is in view."""
+        named = [(b, xy) for b, xy in snap.balls if b.name]
+        if not named:
+            return {}
+        pts = np.array([[xy[0], xy[1], b.radius] for b, xy in named])
+        uv, depth = project(pts, pose, self.cam)
+        w, h = self.cam.width, self.cam.height
+        out = {}
+        for (b, _), (u, v), z in zip(named, uv, depth):
+            seen = bool(z > 0 and 0 <= u < w and 0 <= v < h)
+            out[b.name] = [round(float((u - w / 2) / (w / 2)), 4), round(float((v - h / 2) / (h / 2)), 4), seen,
+                           round(float(z), 3)]
+        return out
+
+    # ------------------------------------------------------------------ physics
+
+    def attach(self, robot, odometry=None) -> None:
+        """Start the physics on the backend ``robot`` was opened on (the daemon calls this once the link is up)."""
+        self._channel = Channel(robot.backend)
+        self._odometry = odometry
+        self._t0 = time.monotonic()
+        self.start()
+
+    def start(self) -> None:
+        if self._channel is None or (self._thread is not None and self._thread.is_alive()):
+            return
+        self._halt.clear()
+        self._thread = threading.Thread(target=self._run, name="world", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._halt.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+        if self._log_file is not None:
+            self._log_file.close()
+            self._log_file = None
+
+    def _run(self) -> None:
+        period = 1.0 / self.cfg.physics_hz
+        next_t = time.monotonic()
+        while not self._halt.is_set():
+            try:
+                self.step()
+            except (LinkError, OSError, ValueError) as exc:  # the backend went away: the run is over
+                if not self._halt.is_set():
+                    self.error = str(exc)
+                    log.warning("world: backend control failed: %s", exc)
+                return
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay < -0.1:  # more than 0.1 s behind: drop the backlog instead of bursting steps
+                self.late_steps += 1
+                next_t = time.monotonic()
+            elif delay > 0:
+                self._halt.wait(delay)
+
+    def step(self) -> None:
+        """One physics step at the current world time."""
+        t = self.now()
+        with self._lock:
+            fired = self.timeline.advance(t)
+        for e in fired:
+            self.events.append({"t": round(t, 3), "at": e.at, "show": e.show, "hide": e.hide, "start": e.start,
+                                "push": e.push})
+            if e.push is not None:
+                self._push(*e.push)
+        state = self._channel.call({"cmd": "state"})
+        counts = [w["count"] for w in state["wheels"]]
+        snap = self.timeline.snapshot(t)
+        with self._lock:
+            self._servos = list(state.get("servos", []))
+            collided = self.plant.step(counts, self._servos, snap)
+            pose = self.plant.pose
+        if collided:
+            self.collisions.append({"t": round(t, 3), "x": round(pose.x, 4), "y": round(pose.y, 4)})
+            log.info("world: collision at (%.2f, %.2f)", pose.x, pose.y)
+        mm = self.plant.sonar_mm(snap)
+        if mm != self._sonar_sent:
+            self._channel.call({"cmd": "sonar", "mm": mm})
+            self._sonar_sent = mm
+        self._record(t, pose, state, mm, snap)
+        self.steps += 1
+
+    def _push(self, dx: float, dy: float, dtheta_deg: float) -> None:
+        """Move the body in its own frame; the wheels roll with it, so the encoders see what a push would show."""
+        dtheta = math.radians(dtheta_deg)
+        from rovi.motion.kinematics import Twist
+
+        with self._lock:
+            self.plant.move(Twist(dx, dy, dtheta), self.timeline.snapshot(self.now()))
+            rolls = self.plant.push_ticks(dx, dy, dtheta)
+        for channel, ticks in rolls.items():
+            if round(ticks):
+                self._channel.call({"cmd": "perturb", "wheel": channel, "ticks": int(round(ticks))})
+                with self._lock:
+                    self.plant.rebase(channel, int(round(ticks)))
+
+    def odometry_pose(self) -> tuple[float, float, float] | None:
+        """The daemon's odometry, placed in the world at the start pose (odometry starts at 0, 0, 0)."""
+        odo = self._odometry
+        if odo is None:
+            return None
+        p = odo.pose
+        x0, y0, h0 = self.cfg.start
+        th0 = math.radians(h0)
+        c, s = math.cos(th0), math.sin(th0)
+        return (x0 + c * p.x - s * p.y, y0 + s * p.x + c * p.y, math.atan2(math.sin(th0 + p.theta), math.cos(th0 + p.theta)))
+
+    def _record(self, t: float, pose, state: dict, sonar_mm: int, snap: Snapshot) -> None:
+        buzzer = state.get("buzzer", {})
+        rec = {"t": round(t, 4), "x": round(pose.x, 5), "y": round(pose.y, 5), "theta": round(pose.theta, 5),
+               "odo": [round(v, 5) for v in self.odometry_pose()] if self._odometry is not None else None,
+               "motors": state.get("motors"), "sonar_mm": sonar_mm, "beeps": buzzer.get("beeps", 0),
+               "buzzer_on": bool(buzzer.get("on")), "rgb": state.get("rgb"), "servos": state.get("servos"),
+               "sonar_rgb": state.get("sonar_rgb"), "colliding": self.plant.colliding,
+               "targets": self.targets(snap, self.camera())}
+        self.records.append(rec)
+        if self._log_file is not None:
+            self._log_file.write(json.dumps(rec) + "\n")
