@@ -12,6 +12,7 @@ TARGETS = {
     "firmware": "rovi.link.simavr_bench",
     "vision": "rovi.vision.bench",
     "pipeline": "rovi.service.bench",
+    "world": "rovi.world.bench",
 }
 
 

@@ -1,0 +1,84 @@
+"""``rovi bench world``: what a simulated camera frame costs, against the frame period.
+
+The world is embedded (a 4 m floor with speckle and a gradient, tape, three balls, a QR and a
+tag card, four walls, two boxes and a traffic light) so the figure does not depend on which
+example worlds exist. The robot drives a circle through it, so the view, and what is in it,
+changes every frame; the floor texture is built once before timing, as in a run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from typing import Any
+
+import cv2
+import numpy as np
+
+from rovi.world.camera import camera_pose, intrinsics
+from rovi.world.config import CameraMount, ImageEffects
+from rovi.world.model import Arc, Ball, Box, Card, Floor, Tape, TrafficLight, Wall, WorldFile
+from rovi.world.render import Renderer
+from rovi.world.timeline import Timeline
+
+FPS = 30.0
+SIZE = (640, 480)
+
+
+def bench_world() -> WorldFile:
+    """A typical world: what the closed-loop scenarios put in front of the camera."""
+    return WorldFile(
+        floor=Floor(size=[4.0, 4.0], origin=[-2.0, -2.0], color="grey", texture=6.0, gradient=0.2),
+        tape=[Tape(points=[[-1.5, 0.0], [1.5, 0.0]], width=0.02, color="black"),
+              Tape(points=[[0.0, -1.5], [0.5, -0.5], [0.5, 0.5]], width=0.025, color="black"),
+              Tape(arc=Arc(center=[0.0, 0.0], radius=1.0, start_deg=0, end_deg=360), width=0.02, color="blue")],
+        balls=[Ball(color="red", radius=0.03, position=[0.8, 0.2], path=[[5.0, 1.2, -0.3], [10.0, 0.8, 0.2]],
+                    loop=True),
+               Ball(color="green", radius=0.04, position=[-0.6, 0.9]),
+               Ball(color="blue", radius=0.03, position=[0.3, -1.1])],
+        cards=[Card(kind="qr", payload="forward 0.5", size=0.1, position=[1.4, 0.6], yaw_deg=180),
+               Card(kind="apriltag", id=7, size=0.1, position=[-1.4, -0.5], yaw_deg=0)],
+        walls=[Wall(start=[2.0, -2.0], end=[2.0, 2.0], height=0.3), Wall(start=[-2.0, -2.0], end=[-2.0, 2.0], height=0.3),
+               Wall(start=[-2.0, 2.0], end=[2.0, 2.0], height=0.3), Wall(start=[-2.0, -2.0], end=[2.0, -2.0], height=0.3)],
+        boxes=[Box(position=[1.0, -0.9], size=[0.2, 0.3], yaw_deg=20, height=0.2, color="yellow"),
+               Box(position=[-1.0, 1.2], size=[0.25, 0.25], height=0.15, color="white")],
+        traffic_lights=[TrafficLight(position=[1.6, -0.2], yaw_deg=180, schedule=[[0.0, "red"], [3.0, "green"]],
+                                     period_s=6.0)],
+    )
+
+
+def render_times(frames: int, effects: ImageEffects | None = None, seed: int = 0) -> np.ndarray:
+    """Seconds per rendered frame, robot driving a 0.8 m circle at 0.3 m/s."""
+    world = bench_world()
+    mount = CameraMount()
+    renderer = Renderer(world, intrinsics(*SIZE, mount), effects or ImageEffects(), seed)
+    timeline = Timeline(world)
+    times = np.empty(frames)
+    for i in range(-10, frames):  # the first frames build the floor texture and card bitmaps
+        t = max(i, 0) / FPS
+        angle = 0.3 * t / 0.8
+        pose = camera_pose(0.8 * math.sin(angle), 0.8 - 0.8 * math.cos(angle), angle, mount)
+        timeline.advance(t)
+        snap = timeline.snapshot(t)
+        start = time.perf_counter()
+        renderer.render(pose, snap)
+        if i >= 0:
+            times[i] = time.perf_counter() - start
+    return times
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    frames = args.frames or 300
+    times = render_times(frames) * 1000
+    period = 1000 / FPS
+    p50, p99 = float(np.percentile(times, 50)), float(np.percentile(times, 99))
+    return {
+        "frames": frames,
+        "size": list(SIZE),
+        "opencv_threads": cv2.getNumThreads(),
+        "render_ms_p50": round(p50, 3),
+        "render_ms_p99": round(p99, 3),
+        "frame_period_ms": round(period, 3),
+        "render_share_p99": round(p99 / period, 4),
+    }

@@ -1,0 +1,549 @@
+"""What the robot's camera sees: the world at a time, drawn from a camera pose.
+
+The floor (its colour, speckle, lighting gradient, tape and flat cards) is one top-down
+texture, rebuilt only when the timeline says tape or a flat card appeared or vanished, and
+mapped into the image by the floor plane's homography. Everything standing on it (walls, box
+faces, balls, upright cards, traffic lights) is drawn over it far to near; polygons are
+clipped against the camera's near plane first, so one that reaches behind the camera still
+draws right. Last come the camera's imperfections: exposure drift, blur, noise, JPEG.
+
+Pixel convention: integer coordinates are pixel centres (as ``camera.project`` and OpenCV's
+drawing use them). Colours stay inside the shipped LAB thresholds: shading scales a palette
+colour by 0.7-1.1, within the 0.6-1.4 gains those colours were chosen for.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import cv2
+import numpy as np
+
+from rovi.vision.scene_markers import Camera, apriltag_bitmap, qr_bitmap
+from rovi.world.camera import CameraPose
+from rovi.world.config import ImageEffects
+from rovi.world.model import BGR, Ball, Card, TrafficLight, WorldFile, color_bgr
+from rovi.world.timeline import Snapshot
+
+NEAR = 0.01  # metres: the near clipping plane
+_SHIFT = 4  # fixed-point bits for sub-pixel drawing
+_ONE = 1 << _SHIFT
+_SUN = np.array([0.45, 0.75, 0.5]) / np.linalg.norm([0.45, 0.75, 0.5])  # light for flat shading
+_BALL_LIGHT = np.array([-0.35, -0.5, 0.79]) / np.linalg.norm([-0.35, -0.5, 0.79])  # image x, y, towards the viewer
+_INK, _PAPER = 25, 235  # grey levels of a printed card (the palette's black and white)
+_CARD_BACK = (200, 200, 200)
+_HOUSING, _POLE = (35, 35, 35), (60, 60, 60)
+_LAMPS = ("red", "yellow", "green")
+_CARD_PX = 256  # level-0 texels across a card's symbol: sharp down to ~0.25 m for a 0.1 m card
+
+
+def shade(normal: np.ndarray) -> float:
+    """Flat-shading factor of a face with this world normal (0.7 facing away from the sun, 1.1 facing it)."""
+    return 0.7 + 0.4 * abs(float(normal @ _SUN))
+
+
+def _scaled(color: BGR, k: float) -> tuple[int, int, int]:
+    return tuple(int(min(255, round(c * k))) for c in color)  # type: ignore[return-value]
+
+
+def clip_near(points: np.ndarray, near: float = NEAR) -> np.ndarray:
+    """Sutherland-Hodgman: the part of a camera-frame polygon (N, 3) with z >= near."""
+    out = []
+    n = len(points)
+    for i in range(n):
+        a, b = points[i], points[(i + 1) % n]
+        a_in, b_in = a[2] >= near, b[2] >= near
+        if a_in:
+            out.append(a)
+        if a_in != b_in:
+            f = (near - a[2]) / (b[2] - a[2])
+            out.append(a + (b - a) * f)
+    return np.array(out).reshape(-1, 3)
+
+
+def _to_pixels(pc: np.ndarray, cam: Camera) -> np.ndarray:
+    return np.stack([cam.fx * pc[:, 0] / pc[:, 2] + cam.cx, cam.fy * pc[:, 1] / pc[:, 2] + cam.cy], axis=1)
+
+
+def _fixed(uv: np.ndarray) -> np.ndarray:
+    return np.round(uv * _ONE).astype(np.int32)
+
+
+def _bbox(uv: np.ndarray, size: tuple[int, int], pad: float = 1.0) -> tuple[int, int, int, int] | None:
+    """Integer [x0, x1) x [y0, y1) around pixels ``uv`` within a (width, height) image, or None when off it."""
+    x0, y0 = np.floor(uv.min(axis=0) - pad).astype(int)
+    x1, y1 = np.ceil(uv.max(axis=0) + pad).astype(int) + 1
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, size[0]), min(y1, size[1])
+    return (int(x0), int(y0), int(x1), int(y1)) if x0 < x1 and y0 < y1 else None
+
+
+def ball_ellipse(center: np.ndarray, radius: float, pose: CameraPose,
+                 cam: Camera) -> tuple[float, float, float, float, float] | None:
+    """The outline of a sphere in the image: (u, v, semi-major, semi-minor, angle_deg), or None
+    unless the whole sphere is in front of the camera.
+
+    The rays tangent to the sphere form a cone ``(d.c)^2 = |d|^2 (|c|^2 - r^2)``; with
+    ``d = K^-1 x`` that is a conic in the image, an ellipse (a disc only on the optical axis).
+    """
+    c = pose.to_camera(np.asarray(center, dtype=np.float64).reshape(1, 3))[0]
+    if c[2] < radius + NEAR:
+        return None
+    kinv = np.linalg.inv(np.array([[cam.fx, 0, cam.cx], [0, cam.fy, cam.cy], [0, 0, 1.0]]))
+    q = kinv.T @ (np.outer(c, c) - (c @ c - radius * radius) * np.eye(3)) @ kinv
+    s, d = q[:2, :2], q[:2, 2]
+    centre = np.linalg.solve(s, -d)
+    f = q[2, 2] + d @ centre
+    evals, evecs = np.linalg.eigh(-s / f)
+    if np.any(evals <= 0):
+        return None
+    axes = 1 / np.sqrt(evals)  # ascending eigenvalues: the major axis first
+    angle = math.degrees(math.atan2(evecs[1, 0], evecs[0, 0]))
+    return float(centre[0]), float(centre[1]), float(axes[0]), float(axes[1]), angle
+
+
+def project_ball(ball_xy: tuple[float, float], radius: float, pose: CameraPose,
+                 cam: Camera) -> tuple[float, float, float] | None:
+    """(u, v, radius_px) of a ball resting on the floor: its outline's centre and semi-major axis
+    (what an enclosing circle of its blob measures), or None when it is not wholly in front."""
+    e = ball_ellipse(np.array([ball_xy[0], ball_xy[1], radius]), radius, pose, cam)
+    return None if e is None else (e[0], e[1], e[2])
+
+
+@dataclass(slots=True)
+class _Item:
+    """One thing to paint. Planar items carry their plane (a point and the normal towards the
+    camera) so the painter can tell which side of it another item is on."""
+
+    dist: float
+    bbox: tuple[int, int, int, int]
+    points: np.ndarray  # (N, 3) world: the polygon (planar) or the centre
+    plane: tuple[np.ndarray, np.ndarray] | None
+    draw: Callable[[np.ndarray], None]
+
+
+def _behind(item: _Item, plane: tuple[np.ndarray, np.ndarray]) -> int:
+    """+1 if ``item`` is wholly on the camera's side of ``plane``, -1 if wholly beyond it, else 0."""
+    side = (item.points - plane[0]) @ plane[1]
+    if np.all(side >= -1e-6) and np.any(side > 1e-6):
+        return 1
+    if np.all(side <= 1e-6) and np.any(side < -1e-6):
+        return -1
+    return 0
+
+
+def _first(a: _Item, b: _Item) -> bool | None:
+    """Whether ``a`` must be painted before ``b`` (True), after it (False), or either (None)."""
+    if b.plane is not None:
+        s = _behind(a, b.plane)
+        if s:
+            return s < 0
+    if a.plane is not None:
+        s = _behind(b, a.plane)
+        if s:
+            return s > 0
+    return None
+
+
+def paint_order(items: list[_Item]) -> list[_Item]:
+    """Far to near: a topological order of the "must paint before" relation between items that
+    overlap in the image (separating planes decide it; distance breaks ties and cycles)."""
+    n = len(items)
+    after: list[list[int]] = [[] for _ in range(n)]
+    need = [0] * n
+    for i in range(n):
+        ai = items[i].bbox
+        for j in range(i + 1, n):
+            bj = items[j].bbox
+            if ai[0] >= bj[2] or bj[0] >= ai[2] or ai[1] >= bj[3] or bj[1] >= ai[3]:
+                continue
+            first = _first(items[i], items[j])
+            if first is None:
+                first = items[i].dist > items[j].dist
+            lo, hi = (i, j) if first else (j, i)
+            after[lo].append(hi)
+            need[hi] += 1
+    done = [False] * n
+    order = []
+    for _ in range(n):
+        ready = [k for k in range(n) if not done[k] and need[k] == 0]
+        pool = ready or [k for k in range(n) if not done[k]]
+        k = max(pool, key=lambda m: items[m].dist)
+        done[k] = True
+        order.append(items[k])
+        for m in after[k]:
+            need[m] -= 1
+    return order
+
+
+class Renderer:
+    def __init__(self, world: WorldFile, cam: Camera, effects: ImageEffects, seed: int = 0):
+        self.world, self.cam, self.effects, self.seed = world, cam, effects, seed
+        self.k = np.array([[cam.fx, 0, cam.cx], [0, cam.fy, cam.cy], [0, 0, 1.0]])
+        self.outside = color_bgr(world.floor.outside)
+        self._size = (cam.width, cam.height)
+        self._floor: np.ndarray | None = None
+        self._floor_version: int | None = None
+        f = world.floor
+        s = f.mm_per_px / 1000
+        # texture pixel (c, r) -> world (x, y): pixel centres half a texel in from the floor's corner
+        self._tex_to_world = np.array([[s, 0, f.origin[0] + s / 2], [0, s, f.origin[1] + s / 2], [0, 0, 1.0]])
+        self._cards: dict[int, tuple[list[np.ndarray], float]] = {}
+        self._rng = np.random.default_rng([seed, 0])
+        n = cam.width * cam.height * 3
+        self._noise = None
+        if effects.noise > 0:
+            # A table two frames long, read from a random offset each frame: fresh-looking noise
+            # for the price of a slice (drawing 900k normals a frame would cost more than the render).
+            table = 128 + self._rng.standard_normal(2 * n, dtype=np.float32) * effects.noise
+            self._noise = np.clip(np.round(table), 0, 255).astype(np.uint8)
+
+    def project_ball(self, ball_xy: tuple[float, float], radius: float,
+                     pose: CameraPose) -> tuple[float, float, float] | None:
+        return project_ball(ball_xy, radius, pose, self.cam)
+
+    def render(self, pose: CameraPose, snap: Snapshot) -> np.ndarray:
+        """The H x W x 3 uint8 BGR frame the camera at ``pose`` sees of ``snap``."""
+        if self._floor is None or self._floor_version != snap.floor_version:
+            self._floor = self._build_floor(snap)
+            self._floor_version = snap.floor_version
+        frame = self._draw_floor(pose)
+        for item in paint_order(self._items(pose, snap)):
+            item.draw(frame)
+        return self._effects(frame, snap.t)
+
+    # -- the floor ------------------------------------------------------------------------
+
+    def _world_to_tex(self, xy: np.ndarray) -> np.ndarray:
+        a = self._tex_to_world
+        return (np.asarray(xy, dtype=np.float64) - a[:2, 2]) / a[0, 0]
+
+    def _build_floor(self, snap: Snapshot) -> np.ndarray:
+        f = self.world.floor
+        s = f.mm_per_px / 1000
+        nx, ny = max(1, math.ceil(f.size[0] / s)), max(1, math.ceil(f.size[1] / s))
+        base = np.array(color_bgr(f.color), dtype=np.float32)
+        if f.texture > 0:
+            speckle = np.random.default_rng([self.seed, 1]).standard_normal((ny, nx, 1), dtype=np.float32)
+            tex = np.clip(base + speckle * f.texture, 0, 255).astype(np.uint8)
+        else:
+            tex = np.empty((ny, nx, 3), np.uint8)
+            tex[:] = base.astype(np.uint8)
+        for tape in snap.tape:
+            self._draw_tape(tex, tape.polyline(), tape.width / s, color_bgr(tape.color))
+        for card in snap.cards:
+            if not card.upright:
+                self._draw_flat_card(tex, card)
+        if f.gradient:
+            light = 1 + f.gradient * np.linspace(-0.5, 0.5, nx, dtype=np.float32)
+            tex = np.clip(tex * light[None, :, None], 0, 255).astype(np.uint8)
+        return tex
+
+    def _draw_tape(self, tex: np.ndarray, points: list[tuple[float, float]], width: float, color: BGR) -> None:
+        pts = self._world_to_tex(np.array(points))
+        half = width / 2
+        for a, b in zip(pts, pts[1:]):
+            d = b - a
+            length = float(np.hypot(*d))
+            if length == 0:
+                continue
+            n = np.array([-d[1], d[0]]) / length * half
+            cv2.fillPoly(tex, [_fixed(np.array([a + n, b + n, b - n, a - n]))], color, cv2.LINE_AA, _SHIFT)
+        closed = len(pts) > 2 and np.allclose(pts[0], pts[-1])
+        # round joins, so bends have no notches (and the seams between segments are covered)
+        for p in pts if closed else pts[1:-1]:
+            cv2.circle(tex, tuple(int(v) for v in _fixed(p)), int(round(half * _ONE)), color, -1, cv2.LINE_AA, _SHIFT)
+
+    def _draw_flat_card(self, tex: np.ndarray, card: Card) -> None:
+        levels, edge = self._card_texture(card)
+        s = self._tex_to_world[0, 0]
+        level = min(len(levels) - 1, max(0, int(math.floor(math.log2(levels[0].shape[0] * s / edge)))))
+        bitmap = levels[level]
+        yaw = math.radians(card.yaw_deg)
+        up, right = np.array([math.cos(yaw), math.sin(yaw)]), np.array([math.sin(yaw), -math.cos(yaw)])
+        centre = np.array(card.position[:2], dtype=np.float64)
+        g = self._card_grid(levels[0].shape[0], level, edge)  # bitmap px -> card (a right, b up)
+        world = np.column_stack([right, up, centre]) @ g  # 2x3: bitmap px -> world xy
+        a = np.linalg.inv(self._tex_to_world)
+        m = (a @ np.vstack([world, [0, 0, 1]]))[:2]
+        corners = self._world_to_tex(centre + np.array([[-1, 1], [1, 1], [1, -1], [-1, -1]]) @ np.stack([right, up])
+                                     * edge / 2)
+        box = _bbox(corners, (tex.shape[1], tex.shape[0]), 2)
+        if box is None:
+            return
+        x0, y0, x1, y1 = box
+        m = m.copy()
+        m[:, 2] -= (x0, y0)
+        m = np.vstack([m, [0, 0, 1]])
+        roi = tex[y0:y1, x0:x1]
+        warped = cv2.warpAffine(bitmap, np.linalg.inv(m)[:2], (x1 - x0, y1 - y0),
+                                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+        mask = np.zeros(roi.shape[:2], np.uint8)
+        cv2.fillPoly(mask, [_fixed(corners - (x0, y0))], 255, cv2.LINE_AA, _SHIFT)
+        _blend(roi, warped, mask)
+
+    def _draw_floor(self, pose: CameraPose) -> np.ndarray:
+        cam = self.cam
+        w, h = cam.width, cam.height
+        frame = np.empty((h, w, 3), np.uint8)
+        r, c = pose.rotation, pose.center
+        floor_to_image = self.k @ np.column_stack([r[:, 0], r[:, 1], -r @ c])
+        # world z of the ray through pixel (u, v) is horizon . (u, v, 1): the floor is where it is negative
+        horizon = r[:, 2] @ np.linalg.inv(self.k)
+        rect = np.array([[-0.5, -0.5], [w - 0.5, -0.5], [w - 0.5, h - 0.5], [-0.5, h - 0.5]])
+        ground = _clip_halfplane(rect, -horizon, 1e-9 * np.linalg.norm(horizon))
+        if len(ground) < 3:
+            frame[:] = self.outside
+            return frame
+        v0 = max(0, int(math.floor(ground[:, 1].min())))
+        v1 = min(h, int(math.ceil(ground[:, 1].max())) + 1)
+        frame[:v0] = self.outside
+        frame[v1:] = self.outside
+        to_tex = np.linalg.inv(floor_to_image @ self._tex_to_world) @ np.array([[1, 0, 0], [0, 1, v0], [0, 0, 1.0]])
+        cv2.warpPerspective(self._floor, to_tex, (w, v1 - v0), dst=frame[v0:v1],
+                            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                            borderMode=cv2.BORDER_CONSTANT, borderValue=self.outside)
+        sky = _clip_halfplane(rect, horizon, 0.0)
+        if len(sky) >= 3:
+            cv2.fillPoly(frame, [_fixed(sky)], self.outside, cv2.LINE_AA, _SHIFT)
+        return frame
+
+    # -- things standing on the floor -------------------------------------------------------
+
+    def _items(self, pose: CameraPose, snap: Snapshot) -> list[_Item]:
+        items: list[_Item | None] = []
+        cam_xy = pose.center[:2]
+        for wall in snap.walls:
+            s, e = np.array(wall.start, float), np.array(wall.end, float)
+            d = e - s
+            normal = np.array([-d[1], d[0], 0.0]) / float(np.hypot(*d))
+            if (cam_xy - s) @ normal[:2] < 0:
+                normal = -normal
+            quad = np.array([[s[0], s[1], 0], [e[0], e[1], 0], [e[0], e[1], wall.height], [s[0], s[1], wall.height]])
+            items.append(self._face(pose, quad, normal, _scaled(color_bgr(wall.color), shade(normal))))
+        for box in snap.boxes:
+            corners = box.corners()  # counter-clockwise
+            color = color_bgr(box.color)
+            for (ax, ay), (bx, by) in zip(corners, corners[1:] + corners[:1]):
+                normal = np.array([by - ay, ax - bx, 0.0]) / math.hypot(bx - ax, by - ay)
+                if (cam_xy - (ax, ay)) @ normal[:2] <= 0:
+                    continue  # faces away: the box's own front faces hide it
+                quad = np.array([[ax, ay, 0], [bx, by, 0], [bx, by, box.height], [ax, ay, box.height]])
+                items.append(self._face(pose, quad, normal, _scaled(color, shade(normal))))
+            if pose.center[2] > box.height:
+                top = np.array([[x, y, box.height] for x, y in corners])
+                items.append(self._face(pose, top, np.array([0, 0, 1.0]), _scaled(color, 1.1)))
+        for ball, xy in snap.balls:
+            items.append(self._ball(pose, ball, xy))
+        for card in snap.cards:
+            if card.upright:
+                items.append(self._card(pose, card))
+        for light, state in snap.lights:
+            items.append(self._light(pose, light, state))
+        return [i for i in items if i is not None]
+
+    def _polygon(self, pose: CameraPose, world: np.ndarray) -> np.ndarray | None:
+        """Image pixels of a world polygon's part in front of the near plane, or None."""
+        pc = clip_near(pose.to_camera(world))
+        return _to_pixels(pc, self.cam) if len(pc) >= 3 else None
+
+    def _face(self, pose: CameraPose, world: np.ndarray, normal: np.ndarray, color: BGR) -> _Item | None:
+        uv = self._polygon(pose, world)
+        box = None if uv is None else _bbox(uv, self._size)
+        if box is None:
+            return None
+        pts = _fixed(uv)
+        return _Item(_distance(pose, world), box, world, (world[0], _towards(normal, world[0], pose)),
+                     lambda frame: cv2.fillPoly(frame, [pts], color, cv2.LINE_AA, _SHIFT))
+
+    def _ball(self, pose: CameraPose, ball: Ball, xy: tuple[float, float]) -> _Item | None:
+        centre = np.array([xy[0], xy[1], ball.radius])
+        e = ball_ellipse(centre, ball.radius, pose, self.cam)
+        if e is None:
+            return None
+        u, v, a, b, angle = e
+        box = _bbox(np.array([[u - a, v - a], [u + a, v + a]]), self._size)
+        if box is None:
+            return None
+        color = np.array(color_bgr(ball.color), dtype=np.float32)
+        return _Item(float(np.linalg.norm(centre - pose.center)), box, centre[None, :], None,
+                     lambda frame: _draw_ball(frame, box, e, color))
+
+    def _card(self, pose: CameraPose, card: Card) -> _Item | None:
+        levels, edge = self._card_texture(card)
+        yaw = math.radians(card.yaw_deg)
+        normal = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        right, up = np.array([-normal[1], normal[0], 0.0]), np.array([0, 0, 1.0])
+        centre = np.array([card.position[0], card.position[1], card.elevation + edge / 2])
+        world = centre + np.array([[-1, 1], [1, 1], [1, -1], [-1, -1]]) @ np.stack([right, up]) * edge / 2
+        uv = self._polygon(pose, world)
+        box = None if uv is None else _bbox(uv, self._size)
+        if box is None:
+            return None
+        plane = (centre, _towards(normal, centre, pose))
+        pts = _fixed(uv)
+        if (pose.center - centre) @ normal <= 0:
+            return _Item(_distance(pose, world), box, world, plane,
+                         lambda frame: cv2.fillPoly(frame, [pts], _CARD_BACK, cv2.LINE_AA, _SHIFT))
+        r, c = pose.rotation, pose.center
+        card_to_image = self.k @ np.column_stack([r @ right, r @ up, r @ (centre - c)])
+        span = max(float(np.max(np.linalg.norm(uv - np.roll(uv, 1, axis=0), axis=1))), 1.0)
+        level = min(len(levels) - 1, max(0, int(round(math.log2(levels[0].shape[0] / span)))))
+        bitmap_to_image = card_to_image @ self._card_grid(levels[0].shape[0], level, edge)
+
+        def draw(frame: np.ndarray) -> None:
+            x0, y0, x1, y1 = box
+            to_bitmap = np.linalg.inv(np.array([[1, 0, -x0], [0, 1, -y0], [0, 0, 1.0]]) @ bitmap_to_image)
+            warped = cv2.warpPerspective(levels[level], to_bitmap, (x1 - x0, y1 - y0),
+                                         flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+            mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+            cv2.fillPoly(mask, [pts - np.array([x0, y0], np.int32) * _ONE], 255, cv2.LINE_AA, _SHIFT)
+            _blend(frame[y0:y1, x0:x1], warped, mask)
+
+        return _Item(_distance(pose, world), box, world, plane, draw)
+
+    def _light(self, pose: CameraPose, light: TrafficLight, state: str) -> _Item | None:
+        yaw = math.radians(light.yaw_deg)
+        normal = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        right, up = np.array([-normal[1], normal[0], 0.0]), np.array([0, 0, 1.0])
+        r = light.lamp_radius
+        # wider than scene.TrafficLight's 3.2 r, so the detector's dark ring (to 1.8 r) stays on the housing
+        centre = np.array([light.position[0], light.position[1], light.height])
+        housing = centre + np.array([[-2.0, 4.2], [2.0, 4.2], [2.0, -4.2], [-2.0, -4.2]]) * r @ np.stack([right, up])
+        base = np.array([light.position[0], light.position[1], 0.0])
+        stem = min(0.4 * r, 0.01)
+        bottom = centre - up * 4.2 * r
+        pole = np.array([base - right * stem, base + right * stem, bottom + right * stem, bottom - right * stem])
+        polys = [p for p in (self._polygon(pose, pole), self._polygon(pose, housing)) if p is not None]
+        if not polys:
+            return None
+        box = _bbox(np.vstack(polys), self._size)
+        if box is None:
+            return None
+        shapes = [(_fixed(polys[0]), _POLE)] + ([(_fixed(polys[1]), _HOUSING)] if len(polys) > 1 else [])
+        if (pose.center - centre) @ normal > 0:
+            ring = np.stack([np.cos(np.linspace(0, 2 * np.pi, 32, endpoint=False)),
+                             np.sin(np.linspace(0, 2 * np.pi, 32, endpoint=False))], axis=1) * r
+            for i, lamp in enumerate(_LAMPS):
+                disc = self._polygon(pose, centre + up * (1 - i) * 2.5 * r + ring @ np.stack([right, up]))
+                if disc is not None:
+                    lit = color_bgr(lamp)
+                    shapes.append((_fixed(disc), lit if lamp == state else tuple(int(c * 0.25) + 20 for c in lit)))
+        world = np.vstack([housing, pole])
+        plane = (centre, _towards(normal, centre, pose))
+
+        def draw(frame: np.ndarray) -> None:
+            for pts, color in shapes:
+                cv2.fillPoly(frame, [pts], color, cv2.LINE_AA, _SHIFT)
+
+        return _Item(_distance(pose, world), box, world, plane, draw)
+
+    # -- cards ------------------------------------------------------------------------------
+
+    def _card_texture(self, card: Card) -> tuple[list[np.ndarray], float]:
+        """(mip levels of the printed card, margins included; its edge in metres), cached per card."""
+        cached = self._cards.get(id(card))
+        if cached is not None:
+            return cached
+        if card.kind == "qr":
+            bitmap, modules = qr_bitmap(card.payload)
+            quiet = (bitmap.shape[0] - modules) // 2
+            symbol = bitmap[quiet:quiet + modules, quiet:quiet + modules]
+        elif card.kind == "apriltag":
+            symbol, _ = apriltag_bitmap(card.id, card.family, margin_cells=0)
+        else:
+            symbol = np.zeros((1, 1), np.uint8)
+        cells = symbol.shape[0]
+        per_cell = max(1, math.ceil(_CARD_PX / cells))
+        big = cv2.resize(symbol, (cells * per_cell,) * 2, interpolation=cv2.INTER_NEAREST)
+        grey = np.where(big > 127, _PAPER, _INK).astype(np.uint8)
+        if card.kind == "color":
+            printed = np.empty(grey.shape + (3,), np.uint8)
+            printed[:] = color_bgr(card.color)
+        else:
+            printed = cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
+        margin = int(round(card.margin * cells * per_cell))
+        printed = cv2.copyMakeBorder(printed, margin, margin, margin, margin, cv2.BORDER_CONSTANT, value=(_PAPER,) * 3)
+        levels = [printed]
+        while levels[-1].shape[0] > 8:
+            levels.append(cv2.pyrDown(levels[-1]))
+        edge = card.size * printed.shape[0] / (cells * per_cell)
+        self._cards[id(card)] = (levels, edge)
+        return levels, edge
+
+    @staticmethod
+    def _card_grid(n0: int, level: int, edge: float) -> np.ndarray:
+        """Pixel (j, i) of mip ``level`` -> card coordinates (a right, b up, 1) of a card ``edge`` across.
+
+        pyrDown centres pixel j of a level on pixel 2j of the one above, so level px j is level-0 px 2^L j.
+        """
+        k = 2 ** level * edge / n0
+        return np.array([[k, 0, -edge / 2 + 0.5 * edge / n0], [0, -k, edge / 2 - 0.5 * edge / n0], [0, 0, 1.0]])
+
+    # -- the camera's imperfections -----------------------------------------------------------
+
+    def _effects(self, frame: np.ndarray, t: float) -> np.ndarray:
+        e = self.effects
+        gain = 1.0 + e.exposure_drift * math.sin(2 * math.pi * t / e.exposure_period_s)
+        if e.blur > 0:
+            frame = cv2.GaussianBlur(frame, (0, 0), e.blur)
+        if self._noise is not None:
+            n = frame.size
+            start = int(self._rng.integers(0, len(self._noise) - n))
+            noise = self._noise[start:start + n].reshape(frame.shape)
+            frame = cv2.addWeighted(frame, gain, noise, 1.0, -128.0)  # saturates to 0-255 in the same pass
+        elif gain != 1.0:
+            frame = cv2.convertScaleAbs(frame, alpha=gain)
+        if e.jpeg_quality > 0:
+            ok, data = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, e.jpeg_quality])
+            frame = cv2.imdecode(data, cv2.IMREAD_COLOR)
+        return frame
+
+
+def _distance(pose: CameraPose, world: np.ndarray) -> float:
+    return float(np.linalg.norm(world.mean(axis=0) - pose.center))
+
+
+def _towards(normal: np.ndarray, point: np.ndarray, pose: CameraPose) -> np.ndarray:
+    return normal if (pose.center - point) @ normal >= 0 else -normal
+
+
+def _clip_halfplane(poly: np.ndarray, line: np.ndarray, eps: float) -> np.ndarray:
+    """The part of a 2D polygon where ``line . (x, y, 1) >= eps``."""
+    out = []
+    vals = poly @ line[:2] + line[2] - eps
+    n = len(poly)
+    for i in range(n):
+        j = (i + 1) % n
+        if vals[i] >= 0:
+            out.append(poly[i])
+        if (vals[i] >= 0) != (vals[j] >= 0):
+            out.append(poly[i] + (poly[j] - poly[i]) * vals[i] / (vals[i] - vals[j]))
+    return np.array(out).reshape(-1, 2)
+
+
+def _blend(roi: np.ndarray, src: np.ndarray, mask: np.ndarray) -> None:
+    """roi = src where mask is 255, roi where 0, linear between (in place)."""
+    a = mask.astype(np.float32)[:, :, None] * np.float32(1 / 255)
+    roi[:] = (roi + (src.astype(np.float32) - roi) * a + 0.5).astype(np.uint8)
+
+
+def _draw_ball(frame: np.ndarray, box: tuple[int, int, int, int], e: tuple[float, float, float, float, float],
+               color: np.ndarray) -> None:
+    """A Lambert-shaded sphere outline, lit from the upper left, blended in with anti-aliased edges."""
+    x0, y0, x1, y1 = box
+    u, v, a, b, angle = e
+    roi = frame[y0:y1, x0:x1]
+    mask = np.zeros(roi.shape[:2], np.uint8)
+    cv2.ellipse(mask, (int(round((u - x0) * _ONE)), int(round((v - y0) * _ONE))),
+                (int(round(a * _ONE)), int(round(b * _ONE))), angle, 0, 360, 255, -1, cv2.LINE_AA, _SHIFT)
+    ys, xs = np.mgrid[y0:y1, x0:x1].astype(np.float32)
+    c, s = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+    # pixel -> unit disc in the ellipse's axes, then back to image directions for the light
+    p, q = ((xs - u) * c + (ys - v) * s) / a, (-(xs - u) * s + (ys - v) * c) / b
+    nx, ny = p * c - q * s, p * s + q * c
+    nz = np.sqrt(np.maximum(0.0, 1.0 - nx * nx - ny * ny))
+    lit = np.maximum(0.0, nx * _BALL_LIGHT[0] + ny * _BALL_LIGHT[1] + nz * _BALL_LIGHT[2])
+    shaded = color * (0.7 + 0.4 * lit)[:, :, None]
+    _blend(roi, np.clip(shaded, 0, 255), mask)
