@@ -128,15 +128,34 @@ class RobotConfig:
 
 @dataclass
 class PidGains:
+    """Gains of one PID loop (``rovi.motion.pid.Pid``); the extras default to off."""
+
     kp: float = opt(1.0, lo=0.0, hi=1000.0)
     ki: float = opt(0.0, lo=0.0, hi=1000.0)
     kd: float = opt(0.0, lo=0.0, hi=1000.0)
-    i_limit: float = opt(1.0, lo=0.0, hi=1000.0, doc="clamp of the integral term")
+    i_limit: float = opt(1.0, lo=0.0, hi=1000.0, doc="clamp of the integral (of the error, before ki)")
+    out_limit: float = opt(0.0, lo=0.0, hi=1e6, doc="|output| limit; 0: none")
+    rate_limit: float = opt(0.0, lo=0.0, hi=1e6, doc="output change per second limit; 0: none")
+    deadband: float = opt(0.0, lo=0.0, hi=1000.0, doc="|error| below this: output 0, integral held")
+    friction: float = opt(0.0, lo=0.0, hi=1000.0,
+                          doc="static-friction offset added in the output's direction outside the deadband")
+    d_filter_s: float = opt(0.0, lo=0.0, hi=10.0, doc="time constant of the derivative's low-pass; 0: none")
+
+
+HOST_ONLY = ("out_limit", "rate_limit", "deadband", "friction", "d_filter_s")
 
 
 @dataclass
 class WheelPid(PidGains):
+    """The firmware's wheel-speed PID (SET_PID carries kp, ki, kd and the period only)."""
+
     period_ms: int = opt(20, lo=1, hi=1000)
+
+    def validate(self, ctx: Context, path: KeyPath) -> None:
+        base = PidGains()
+        for name in HOST_ONLY:
+            if getattr(self, name) != getattr(base, name):
+                ctx.problem(path + (name,), "the firmware's wheel PID has no such setting (host loops only)")
 
 
 @dataclass
@@ -145,6 +164,9 @@ class PidConfig:
     wheel: WheelPid = opt(factory=lambda: WheelPid(kp=0.8, ki=0.2, kd=0.0))
     heading: PidGains = opt(factory=lambda: PidGains(kp=2.5, ki=0.0, kd=0.15),
                             doc="host PID turning toward a target (error: offset from the image centre, -1..1)")
+    turn: PidGains = opt(factory=lambda: PidGains(kp=3.0, ki=0.5, kd=0.1, i_limit=0.3, out_limit=2.0,
+                                                  d_filter_s=0.05, friction=0.0),
+                         doc="host PID turning to a heading on odometry (error: rad, output: rad/s)")
 
 
 @dataclass
