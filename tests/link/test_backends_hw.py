@@ -93,6 +93,18 @@ def test_ticks_mode_wheel_pid_holds_the_target_speed(backend, robot_on):
     assert robot.encoders.msg.wheels[0].ticks_per_s == pytest.approx(600, rel=0.15)
 
 
+def test_ticks_mode_zero_setpoint_stops_the_wheel_at_once(backend, robot_on):
+    # The daemon stops a ticks-mode robot with SET_MOTORS zeros, not STOP: the bridge must go to 0
+    # at once (the emulator once kept the last PWM because its PID only ran while a target was set).
+    robot = robot_on(backend)
+    keep_driving(robot, [600, 600], 0.5, mode=m.MotorMode.TICKS)
+    assert backend.state()["motors"][0] > 0
+    keep_driving(robot, [0, 0], 0.4, mode=m.MotorMode.TICKS)  # renewed, so the deadman never trips
+    state = backend.state()
+    assert state["motors"][:2] == [0, 0]
+    assert abs(state["wheels"][0]["ticks_per_s"]) < 30
+
+
 def test_reset_encoders_zeroes_only_the_masked_counts(backend, robot_on):
     robot = robot_on(backend)
     backend.command({"cmd": "perturb", "wheel": 0, "ticks": 40})

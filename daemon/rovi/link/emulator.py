@@ -443,6 +443,9 @@ class Emulator:
                 return m.Result.RANGE
             if msg.mode not in (m.MotorMode.PWM, m.MotorMode.TICKS):
                 return m.Result.RANGE
+            if msg.mode != fw.mode:  # as motors_command: a mode change restarts every wheel's PID
+                for w in self.wheels:
+                    w.integral, w.last_error = 0.0, 0.0
             fw.mode = msg.mode
             fw.deadman_stopped = False
             for i, w in enumerate(self.wheels):
@@ -450,9 +453,9 @@ class Emulator:
                 if msg.mode == m.MotorMode.PWM:
                     w.pwm, w.target_tps = value, 0
                 else:
-                    if w.target_tps != value:
-                        w.integral = 0.0
                     w.target_tps = value
+                    if value == 0:  # the firmware zeroes the bridge at once instead of braking by PID
+                        w.pwm, w.integral, w.last_error = 0, 0.0, 0.0
             self._log_motors()
         elif isinstance(msg, m.SetPid):
             if not 5 <= msg.period_ms <= 100:
