@@ -24,7 +24,7 @@ import numpy as np
 from rovi.vision.scene_markers import Camera, apriltag_bitmap, qr_bitmap
 from rovi.world.camera import CameraPose
 from rovi.world.config import ImageEffects
-from rovi.world.model import BGR, Ball, Card, TrafficLight, WorldFile, color_bgr
+from rovi.world.model import BGR, Ball, Box, Card, TrafficLight, Wall, WorldFile, color_bgr
 from rovi.world.timeline import Snapshot
 
 NEAR = 0.01  # metres: the near clipping plane
@@ -64,7 +64,7 @@ def clip_near(points: np.ndarray, near: float = NEAR) -> np.ndarray:
 
 
 def _to_pixels(pc: np.ndarray, cam: Camera) -> np.ndarray:
-    return np.stack([cam.fx * pc[:, 0] / pc[:, 2] + cam.cx, cam.fy * pc[:, 1] / pc[:, 2] + cam.cy], axis=1)
+    return pc[:, :2] / pc[:, 2:] * (cam.fx, cam.fy) + (cam.cx, cam.cy)
 
 
 def _fixed(uv: np.ndarray) -> np.ndarray:
@@ -190,6 +190,13 @@ class Renderer:
         # texture pixel (c, r) -> world (x, y): pixel centres half a texel in from the floor's corner
         self._tex_to_world = np.array([[s, 0, f.origin[0] + s / 2], [0, s, f.origin[1] + s / 2], [0, 0, 1.0]])
         self._cards: dict[int, tuple[list[np.ndarray], float]] = {}
+        self._geometry: dict[int, tuple[object, np.ndarray, float]] = {}
+        w, h = cam.width, cam.height
+        # the view frustum's planes in the camera frame (n . p + d >= 0 inside): image edges, near
+        frustum = np.array([[cam.fx, 0, cam.cx + 0.5, 0], [-cam.fx, 0, w - 0.5 - cam.cx, 0],
+                            [0, cam.fy, cam.cy + 0.5, 0], [0, -cam.fy, h - 0.5 - cam.cy, 0]])
+        frustum /= np.linalg.norm(frustum[:, :3], axis=1, keepdims=True)
+        self._frustum = np.vstack([frustum, [0, 0, 1, -NEAR]])
         self._rng = np.random.default_rng([seed, 0])
         n = cam.width * cam.height * 3
         self._noise = None
@@ -312,41 +319,83 @@ class Renderer:
     # -- things standing on the floor -------------------------------------------------------
 
     def _items(self, pose: CameraPose, snap: Snapshot) -> list[_Item]:
-        items: list[_Item | None] = []
-        cam_xy = pose.center[:2]
+        # (bounding sphere centre, radius, what to make of it): culled against the view in one go
+        todo: list[tuple[np.ndarray, float, Callable[[], list[_Item | None]]]] = []
         for wall in snap.walls:
-            s, e = np.array(wall.start, float), np.array(wall.end, float)
-            d = e - s
-            normal = np.array([-d[1], d[0], 0.0]) / float(np.hypot(*d))
-            if (cam_xy - s) @ normal[:2] < 0:
-                normal = -normal
-            quad = np.array([[s[0], s[1], 0], [e[0], e[1], 0], [e[0], e[1], wall.height], [s[0], s[1], wall.height]])
-            items.append(self._face(pose, quad, normal, _scaled(color_bgr(wall.color), shade(normal))))
+            (quad, normal, color), centre, radius = self._static(wall, self._wall_geometry)
+            todo.append((centre, radius, lambda q=quad, n=normal, c=color: [self._face(pose, q, n, c)]))
         for box in snap.boxes:
-            corners = box.corners()  # counter-clockwise
-            color = color_bgr(box.color)
-            for (ax, ay), (bx, by) in zip(corners, corners[1:] + corners[:1]):
-                normal = np.array([by - ay, ax - bx, 0.0]) / math.hypot(bx - ax, by - ay)
-                if (cam_xy - (ax, ay)) @ normal[:2] <= 0:
-                    continue  # faces away: the box's own front faces hide it
-                quad = np.array([[ax, ay, 0], [bx, by, 0], [bx, by, box.height], [ax, ay, box.height]])
-                items.append(self._face(pose, quad, normal, _scaled(color, shade(normal))))
-            if pose.center[2] > box.height:
-                top = np.array([[x, y, box.height] for x, y in corners])
-                items.append(self._face(pose, top, np.array([0, 0, 1.0]), _scaled(color, 1.1)))
+            faces, centre, radius = self._static(box, self._box_geometry)
+            todo.append((centre, radius, lambda f=faces: self._box_faces(pose, f)))
         for ball, xy in snap.balls:
-            items.append(self._ball(pose, ball, xy))
+            todo.append((np.array([xy[0], xy[1], ball.radius]), ball.radius,
+                         lambda b=ball, p=xy: [self._ball(pose, b, p)]))
         for card in snap.cards:
             if card.upright:
-                items.append(self._card(pose, card))
+                _, centre, radius = self._static(card, self._card_geometry)
+                todo.append((centre, radius, lambda c=card: [self._card(pose, c)]))
         for light, state in snap.lights:
-            items.append(self._light(pose, light, state))
-        return [i for i in items if i is not None]
+            _, centre, radius = self._static(light, self._light_geometry)
+            todo.append((centre, radius, lambda lt=light, s=state: [self._light(pose, lt, s)]))
+        if not todo:
+            return []
+        seen = self._in_view(pose, np.array([t[0] for t in todo]), np.array([t[1] for t in todo]))
+        return [i for (_, _, make), ok in zip(todo, seen) if ok for i in make() if i is not None]
+
+    def _in_view(self, pose: CameraPose, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """Which bounding spheres reach into the view frustum (conservatively)."""
+        return np.all(pose.to_camera(centres) @ self._frustum[:, :3].T + self._frustum[:, 3] + radii[:, None] >= 0,
+                      axis=1)
+
+    def _box_faces(self, pose: CameraPose, faces: list[tuple[np.ndarray, np.ndarray, BGR]]) -> list[_Item | None]:
+        out = []
+        for quad, normal, color in faces:
+            if normal[2] == 0 and (pose.center[:2] - quad[0, :2]) @ normal[:2] <= 0:
+                continue  # faces away: the box's own front faces hide it
+            if normal[2] == 0 or pose.center[2] > quad[0, 2]:
+                out.append(self._face(pose, quad, normal, color))
+        return out
+
+    def _static(self, obj, build):
+        """(geometry, bounding sphere centre, radius) of an object, built on first sight (only balls move)."""
+        cached = self._geometry.get(id(obj))
+        if cached is None:
+            geometry = build(obj)
+            points = np.vstack([a for a in _arrays(geometry) if a.ndim == 2 and a.shape[1] == 3])
+            lo, hi = points.min(axis=0), points.max(axis=0)
+            cached = self._geometry[id(obj)] = (geometry, (lo + hi) / 2, float(np.linalg.norm(hi - lo) / 2))
+        return cached
+
+    @staticmethod
+    def _wall_geometry(wall: Wall) -> tuple[np.ndarray, np.ndarray, BGR]:
+        (sx, sy), (ex, ey) = wall.start, wall.end
+        normal = np.array([sy - ey, ex - sx, 0.0]) / math.hypot(ex - sx, ey - sy)
+        quad = np.array([[sx, sy, 0], [ex, ey, 0], [ex, ey, wall.height], [sx, sy, wall.height]], dtype=np.float64)
+        return quad, normal, _scaled(color_bgr(wall.color), shade(normal))
+
+    @staticmethod
+    def _box_geometry(box: Box) -> list[tuple[np.ndarray, np.ndarray, BGR]]:
+        corners = box.corners()  # counter-clockwise, so (dy, -dx) of an edge points out
+        color = color_bgr(box.color)
+        faces = []
+        for (ax, ay), (bx, by) in zip(corners, corners[1:] + corners[:1]):
+            normal = np.array([by - ay, ax - bx, 0.0]) / math.hypot(bx - ax, by - ay)
+            quad = np.array([[ax, ay, 0], [bx, by, 0], [bx, by, box.height], [ax, ay, box.height]])
+            faces.append((quad, normal, _scaled(color, shade(normal))))
+        top = np.array([[x, y, box.height] for x, y in corners])
+        return faces + [(top, np.array([0, 0, 1.0]), _scaled(color, 1.1))]
 
     def _polygon(self, pose: CameraPose, world: np.ndarray) -> np.ndarray | None:
         """Image pixels of a world polygon's part in front of the near plane, or None."""
-        pc = clip_near(pose.to_camera(world))
-        return _to_pixels(pc, self.cam) if len(pc) >= 3 else None
+        pc = pose.to_camera(world)
+        z = pc[:, 2]
+        if z.min() < NEAR:
+            if z.max() < NEAR:
+                return None
+            pc = clip_near(pc)
+            if len(pc) < 3:
+                return None
+        return _to_pixels(pc, self.cam)
 
     def _face(self, pose: CameraPose, world: np.ndarray, normal: np.ndarray, color: BGR) -> _Item | None:
         uv = self._polygon(pose, world)
@@ -370,13 +419,18 @@ class Renderer:
         return _Item(float(np.linalg.norm(centre - pose.center)), box, centre[None, :], None,
                      lambda frame: _draw_ball(frame, box, e, color))
 
-    def _card(self, pose: CameraPose, card: Card) -> _Item | None:
-        levels, edge = self._card_texture(card)
+    def _card_geometry(self, card: Card) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(world quad, centre, face normal, right, up) of an upright card."""
+        _, edge = self._card_texture(card)
         yaw = math.radians(card.yaw_deg)
         normal = np.array([math.cos(yaw), math.sin(yaw), 0.0])
         right, up = np.array([-normal[1], normal[0], 0.0]), np.array([0, 0, 1.0])
         centre = np.array([card.position[0], card.position[1], card.elevation + edge / 2])
-        world = centre + np.array([[-1, 1], [1, 1], [1, -1], [-1, -1]]) @ np.stack([right, up]) * edge / 2
+        quad = centre + np.array([[-1, 1], [1, 1], [1, -1], [-1, -1]]) @ np.stack([right, up]) * (edge / 2)
+        return quad, centre, normal, right, up
+
+    def _card(self, pose: CameraPose, card: Card) -> _Item | None:
+        (world, centre, normal, right, up), _, _ = self._static(card, self._card_geometry)
         uv = self._polygon(pose, world)
         box = None if uv is None else _bbox(uv, self._size)
         if box is None:
@@ -386,6 +440,7 @@ class Renderer:
         if (pose.center - centre) @ normal <= 0:
             return _Item(_distance(pose, world), box, world, plane,
                          lambda frame: cv2.fillPoly(frame, [pts], _CARD_BACK, cv2.LINE_AA, _SHIFT))
+        levels, edge = self._card_texture(card)
         r, c = pose.rotation, pose.center
         card_to_image = self.k @ np.column_stack([r @ right, r @ up, r @ (centre - c)])
         span = max(float(np.max(np.linalg.norm(uv - np.roll(uv, 1, axis=0), axis=1))), 1.0)
@@ -403,41 +458,50 @@ class Renderer:
 
         return _Item(_distance(pose, world), box, world, plane, draw)
 
-    def _light(self, pose: CameraPose, light: TrafficLight, state: str) -> _Item | None:
+    @staticmethod
+    def _light_geometry(light: TrafficLight) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
+        """(centre, face normal, pole, housing, lamp discs top to bottom) of a traffic light."""
         yaw = math.radians(light.yaw_deg)
         normal = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-        right, up = np.array([-normal[1], normal[0], 0.0]), np.array([0, 0, 1.0])
+        plane_axes = np.stack([np.array([-normal[1], normal[0], 0.0]), np.array([0, 0, 1.0])])
         r = light.lamp_radius
-        # wider than scene.TrafficLight's 3.2 r, so the detector's dark ring (to 1.8 r) stays on the housing
         centre = np.array([light.position[0], light.position[1], light.height])
-        housing = centre + np.array([[-2.0, 4.2], [2.0, 4.2], [2.0, -4.2], [-2.0, -4.2]]) * r @ np.stack([right, up])
-        base = np.array([light.position[0], light.position[1], 0.0])
+        # wider than scene.TrafficLight's 3.2 r, so the detector's dark ring (to 1.8 r) stays on the housing
+        housing = centre + np.array([[-2.0, 4.2], [2.0, 4.2], [2.0, -4.2], [-2.0, -4.2]]) * r @ plane_axes
         stem = min(0.4 * r, 0.01)
-        bottom = centre - up * 4.2 * r
-        pole = np.array([base - right * stem, base + right * stem, bottom + right * stem, bottom - right * stem])
-        polys = [p for p in (self._polygon(pose, pole), self._polygon(pose, housing)) if p is not None]
-        if not polys:
+        pole = centre + np.array([[-stem, -light.height], [stem, -light.height], [stem, -4.2 * r],
+                                  [-stem, -4.2 * r]]) @ plane_axes
+        turn = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+        ring = np.stack([np.cos(turn), np.sin(turn)], axis=1) * r
+        lamps = [centre + (ring + (0, (1 - i) * 2.5 * r)) @ plane_axes for i in range(len(_LAMPS))]
+        return centre, normal, pole, housing, lamps
+
+    def _light(self, pose: CameraPose, light: TrafficLight, state: str) -> _Item | None:
+        (centre, normal, pole, housing, lamps), _, _ = self._static(light, self._light_geometry)
+        shapes = []
+        for world, color in ((pole, _POLE), (housing, _HOUSING)):
+            uv = self._polygon(pose, world)
+            if uv is not None:
+                shapes.append((uv, color))
+        if not shapes:
             return None
-        box = _bbox(np.vstack(polys), self._size)
+        box = _bbox(np.vstack([uv for uv, _ in shapes]), self._size)
         if box is None:
             return None
-        shapes = [(_fixed(polys[0]), _POLE)] + ([(_fixed(polys[1]), _HOUSING)] if len(polys) > 1 else [])
         if (pose.center - centre) @ normal > 0:
-            ring = np.stack([np.cos(np.linspace(0, 2 * np.pi, 32, endpoint=False)),
-                             np.sin(np.linspace(0, 2 * np.pi, 32, endpoint=False))], axis=1) * r
-            for i, lamp in enumerate(_LAMPS):
-                disc = self._polygon(pose, centre + up * (1 - i) * 2.5 * r + ring @ np.stack([right, up]))
-                if disc is not None:
+            for lamp, disc in zip(_LAMPS, lamps):
+                uv = self._polygon(pose, disc)
+                if uv is not None:
                     lit = color_bgr(lamp)
-                    shapes.append((_fixed(disc), lit if lamp == state else tuple(int(c * 0.25) + 20 for c in lit)))
+                    shapes.append((uv, lit if lamp == state else tuple(int(c * 0.25) + 20 for c in lit)))
+        fixed = [(_fixed(uv), color) for uv, color in shapes]
         world = np.vstack([housing, pole])
-        plane = (centre, _towards(normal, centre, pose))
 
         def draw(frame: np.ndarray) -> None:
-            for pts, color in shapes:
+            for pts, color in fixed:
                 cv2.fillPoly(frame, [pts], color, cv2.LINE_AA, _SHIFT)
 
-        return _Item(_distance(pose, world), box, world, plane, draw)
+        return _Item(_distance(pose, world), box, world, (centre, _towards(normal, centre, pose)), draw)
 
     # -- cards ------------------------------------------------------------------------------
 
@@ -499,6 +563,15 @@ class Renderer:
             ok, data = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, e.jpeg_quality])
             frame = cv2.imdecode(data, cv2.IMREAD_COLOR)
         return frame
+
+
+def _arrays(value) -> list[np.ndarray]:
+    """Every array inside nested tuples and lists."""
+    if isinstance(value, np.ndarray):
+        return [value]
+    if isinstance(value, (tuple, list)):
+        return [a for v in value for a in _arrays(v)]
+    return []
 
 
 def _distance(pose: CameraPose, world: np.ndarray) -> float:
