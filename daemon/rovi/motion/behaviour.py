@@ -13,7 +13,7 @@ from typing import Any, ClassVar
 
 from rovi.config.fields import opt
 from rovi.config.schema import PidConfig, RobotConfig
-from rovi.motion.odometry import Pose
+from rovi.motion.odometry import Goal, Pose
 from rovi.vision.base import Detection
 
 # Priority bands (higher wins): safety stop > explicit command > tracking / line > idle.
@@ -26,6 +26,16 @@ class Beep:
     on_ms: int = 200
     off_ms: int = 10
     repeat: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class SonarLight:
+    """The sonar's own two RGB pixels: ``mode`` 0 steady, 1 breathing (``cycles`` per channel, 100 ms units)."""
+
+    rgb1: tuple[int, int, int]
+    rgb2: tuple[int, int, int]
+    mode: int = 0
+    cycles: tuple[int, int, int, int, int, int] = (0, 0, 0, 0, 0, 0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -42,6 +52,8 @@ class Proposal:
     beep: Beep | None = None
     rgb: tuple[tuple[int, int, int, int], ...] = ()  # (index, r, g, b)
     servos: tuple[tuple[int, int, int], ...] = ()  # (id, pulse_us, duration_ms)
+    sonar_rgb: SonarLight | None = None  # sent when it differs from what the sonar shows
+    goal: Goal | None = None  # a behaviour driving to a point says where, and its errors (stats, STATUS=)
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,6 +66,7 @@ class Perception:
     detections: tuple[Detection, ...] = ()
     vision_ok: bool = False
     sonar_mm: int | None = None
+    sonar_t: float | None = None  # arrival time of that reading: tells a new reading from a repeated one
     pose: Pose = field(default_factory=Pose)
     link_up: bool = True
 

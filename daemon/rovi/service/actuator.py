@@ -7,6 +7,7 @@ deadman holds the motors at 0 meanwhile; each kind of failure is logged once.
 from __future__ import annotations
 
 import logging
+import math
 import time
 
 from rovi.config.schema import PidConfig, RobotConfig
@@ -26,6 +27,7 @@ class Actuator:
         self.last_motors: tuple[int, ...] | None = None
         self.last_sent_t: float | None = None  # monotonic time the last SET_MOTORS bytes were written
         self._steer_us: int | None = None
+        self._sonar_light = None  # what the sonar's pixels show, as far as we know
         self._last_proposal = None
         self._failing: str | None = None
         self.closed = False  # after shutdown() nothing but STOP goes out, even from a late pipeline tick
@@ -34,6 +36,13 @@ class Actuator:
         """Encoder counts in wheel order (the kinematics'), undoing the channel map and inversion."""
         wheels = encoders.wheels
         return tuple((-1 if inv else 1) * wheels[ch].count if ch < len(wheels) else 0
+                     for ch, inv in zip(self.cfg.motor_map, self.invert))
+
+    def wheel_speeds(self, encoders) -> tuple[float, ...]:
+        """Measured rim speeds (m/s) in wheel order, from the firmware's ticks/s."""
+        wheels = encoders.wheels
+        per_tick = 2 * math.pi * self.cfg.wheel_radius_m / self.cfg.ticks_per_rev
+        return tuple((-1 if inv else 1) * wheels[ch].ticks_per_s * per_tick if ch < len(wheels) else 0.0
                      for ch, inv in zip(self.cfg.motor_map, self.invert))
 
     def apply(self, decision: Decision) -> None:
@@ -56,6 +65,10 @@ class Actuator:
                     self.robot.rgb(p.rgb)
                 if p.servos and (prev is None or prev.servos != p.servos):
                     self.robot.servos(p.servos)
+                light = p.sonar_rgb
+                if light is not None and light != self._sonar_light:
+                    if self.robot.sonar_rgb(light.mode, light.rgb1, light.rgb2, light.cycles) is not None:
+                        self._sonar_light = light
             self._last_proposal = p
             self._failing = None
         except (LinkError, FirmwareShutdown, ValueError) as exc:

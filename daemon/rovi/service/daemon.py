@@ -27,7 +27,7 @@ from rovi.service.actuator import Actuator
 from rovi.service.logs import event
 from rovi.service.notify import Notifier
 from rovi.service.pipeline import Pipeline
-from rovi.service.stats import PipelineStats, Summary
+from rovi.service.stats import PipelineStats, Summary, motion_summary
 from rovi.service.watch import ProgressWatch
 from rovi.vision.pool import DetectorPool
 
@@ -145,7 +145,9 @@ class Daemon:
         s = summary or self.stats.summary(self.slot.dropped, reset_rate=False)
         link = self.robot.state if self.robot else "down"
         state = "degraded (camera lost)" if self.camera_state == "lost" else ("running" if link == "up" else "degraded (link " + link + ")")
-        return f"{state}; {s.fps:.1f} fps, latency p50 {s.p50_ms:.1f} ms p99 {s.p99_ms:.1f} ms; link {link}"
+        text = f"{state}; {s.fps:.1f} fps, latency p50 {s.p50_ms:.1f} ms p99 {s.p99_ms:.1f} ms; link {link}"
+        motion = motion_summary(self.pipeline, self.actuator) if self.pipeline else None
+        return f"{text}; {motion.status()}" if motion is not None else text
 
     def run(self, duration: float | None = None, on_stats: Callable[[Summary], None] | None = None) -> int:
         """Serve until a signal, ``request_stop`` or ``duration`` seconds; always ends with STOP.
@@ -211,13 +213,14 @@ class Daemon:
         lstats = self.robot.stats if self.robot else None
         retrans = lstats.retransmits if lstats else 0
         stages = "/".join(f"{s.stage_p50_ms.get(n, 0.0):.2f}" for n in ("wait", "detect", "decide", "send"))
-        odo = self.pipeline.odometry if self.pipeline else None
-        pose = f"({odo.pose.x:.2f}, {odo.pose.y:.2f}, {odo.pose.theta:.2f})" if odo else "?"
+        motion = motion_summary(self.pipeline, self.actuator) if self.pipeline else None
         event(log, "stats", "stats: %.1f fps, %d frames, %d dropped, latency p50 %.2f ms p99 %.2f ms "
               "(wait/detect/decide/send p50 %s ms), overhead %.2f ms, link %s (%d retransmits), camera %s, "
-              "motors %s (%s), pose %s", s.fps, s.frames, s.dropped, s.p50_ms, s.p99_ms, stages, s.overhead_ms, link,
-              retrans, self.camera_state, motors, decision.source if decision else "none", pose,
-              rovi_fps=f"{s.fps:.2f}", rovi_latency_p99_ms=f"{s.p99_ms:.2f}", rovi_link=link)
+              "motors %s (%s), %s", s.fps, s.frames, s.dropped, s.p50_ms, s.p99_ms, stages, s.overhead_ms, link,
+              retrans, self.camera_state, motors, decision.source if decision else "none",
+              motion.line() if motion else "no odometry",
+              rovi_fps=f"{s.fps:.2f}", rovi_latency_p99_ms=f"{s.p99_ms:.2f}", rovi_link=link,
+              **(motion.fields() if motion else {}))
 
     # ------------------------------------------------------------------ stop
 
