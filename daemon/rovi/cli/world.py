@@ -56,7 +56,7 @@ def _run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     logs.setup("INFO" if args.verbose else "WARNING", "stderr")
-    result = run_scenario(scenario, args.backend, args.seed, args.plot, args.video, args.log, args.duration)
+    result = run_scenario(scenario, args.backend, args.seed, args.plot, args.video, args.log, args.duration, signals=True)
     if args.json:
         print(json.dumps(result.to_json()), flush=True)
     else:

@@ -120,6 +120,9 @@ def convert(tp: Any, value: Any, path: KeyPath, ctx: Context, meta: dict | None 
             ctx.problem(path, f"expected {_type_name(tp)}, got {_describe(value)}")
             return _INVALID
         value = tp(value)
+        if value != value:  # NaN compares false with every bound, so it would pass any range
+            ctx.problem(path, "is not a number (nan)")
+            return _INVALID
         lo, hi = meta.get("lo"), meta.get("hi")
         if (lo is not None and value < lo) or (hi is not None and value > hi):
             span = f"{lo}..{hi}" if lo is not None and hi is not None else (f">= {lo}" if lo is not None else f"<= {hi}")

@@ -50,6 +50,7 @@ def draw(world: WorldFile, records: list[dict], events: list[dict] = (), collisi
             end = ball.path[-1][0]
             trail = [px(*path_position(ball, end * i / 50)) for i in range(51)]
             cv2.polylines(img, [np.array(trail, np.int32)], False, color_bgr(ball.color), 1, cv2.LINE_AA)
+            cv2.circle(img, trail[-1], r, color_bgr(ball.color), 1, cv2.LINE_AA)  # where its path ends
     for card in world.cards:
         x, y = card.position
         a = math.radians(card.yaw_deg)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -81,7 +80,9 @@ class _Recorder:
 
 
 def run_scenario(scenario: Scenario, backend: str = "emulator", seed: int | None = None, plot: str | None = None,
-                 video: str | None = None, log_path: str | None = None, duration_s: float | None = None) -> Result:
+                 video: str | None = None, log_path: str | None = None, duration_s: float | None = None,
+                 signals: bool = False) -> Result:
+    """Run the daemon on the scenario's world; ``signals``: SIGTERM/SIGINT end the run (the CLI's choice)."""
     from rovi.capture.world import WorldSource
     from rovi.service.daemon import Daemon
 
@@ -102,7 +103,7 @@ def run_scenario(scenario: Scenario, backend: str = "emulator", seed: int | None
         recorder = _Recorder(video, config.camera.fps, (config.camera.width, config.camera.height))
         recorder.wrap(source)
     daemon = Daemon(config, source=source)
-    if threading.current_thread() is threading.main_thread():
+    if signals:
         daemon.install_signal_handlers()
     duration = duration_s or scenario.duration_s
     error = None

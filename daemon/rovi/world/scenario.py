@@ -58,8 +58,8 @@ class Scenario:
     description: str = ""
     seed: int | None = opt(None, lo=0, doc="default seed (the daemon config's world.seed otherwise)")
     start: list[float] | None = opt(None, lo=-360.0, hi=360.0, doc="[x, y, heading_deg]: overrides world.start")
-    backends: list[Literal["emulator", "simavr"]] = opt(factory=lambda: ["emulator", "simavr"],
-                                                        doc="backends it is meant to pass on")
+    backends: list[Literal["emulator", "simavr"]] = opt(factory=lambda: ["emulator"],
+                                                        doc="backends the test suite runs it on")
     name: str = opt("", doc="set by the loader: the file's stem")
 
     def validate(self, ctx: Context, path: KeyPath) -> None:

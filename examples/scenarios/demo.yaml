@@ -1,0 +1,10 @@
+description: find the red ball, turn to it, follow it as it rolls, stop at the wall (the make demo run)
+world: ../worlds/demo.yaml
+config: ../sim/demo.yaml
+duration_s: 25
+criteria:
+  - {metric: target_offset_x, target: ball, stat: p90, after_s: 2, max: 0.20}
+  - {metric: distance_m, min: 1.2}
+  - {metric: collisions, max: 0}
+  - {metric: sonar_mm, stat: final, min: 180, max: 320}
+  - {metric: speed_mps, stat: max, after_s: 23, max: 0.01}
