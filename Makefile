@@ -8,8 +8,11 @@ PYTEST := $(VENV)/bin/pytest
 deps:
 	./tools/install-deps.sh
 
+# The closed-loop demo: the unchanged daemon in the simulated world (emulated firmware), then its
+# metrics and the path of the top-down picture of what happened.
 demo: deps
-	$(ROVI) run --demo
+	mkdir -p build
+	$(ROVI) world run demo --plot build/demo.png
 
 generate: deps
 	$(VENV)/bin/python protocol/generate.py

@@ -68,8 +68,34 @@ def render_times(frames: int, effects: ImageEffects | None = None, seed: int = 0
     return times
 
 
+def physics_steps_per_s(steps: int = 2000) -> float:
+    """Unpaced physics steps a second against the in-process emulator (each: state, plant, sonar, record)."""
+    from rovi.config.schema import CameraConfig, RobotConfig
+    from rovi.link.emulator import Emulator
+    from rovi.world.config import WorldConfig
+    from rovi.world.sim import WorldSim
+
+    emulator = Emulator()
+    emulator.start()
+    try:
+        sim = WorldSim(bench_world(), WorldConfig(), RobotConfig(), CameraConfig())
+
+        class _Robot:
+            backend = emulator
+
+        sim.attach(_Robot())
+        sim.stop()  # the paced thread is not wanted: step by hand, as fast as it goes
+        start = time.perf_counter()
+        for _ in range(steps):
+            sim.step()
+        return steps / (time.perf_counter() - start)
+    finally:
+        emulator.stop()
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     frames = args.frames or 300
+    loop_hz = physics_steps_per_s()
     times = render_times(frames) * 1000
     period = 1000 / FPS
     p50, p99 = float(np.percentile(times, 50)), float(np.percentile(times, 99))
@@ -81,4 +107,5 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "render_ms_p99": round(p99, 3),
         "frame_period_ms": round(period, 3),
         "render_share_p99": round(p99 / period, 4),
+        "loop_hz": round(loop_hz, 1),  # physics steps/s possible; a run paces them at world.physics_hz
     }
