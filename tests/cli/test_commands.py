@@ -12,7 +12,7 @@ ROVI = [sys.executable, "-m", "rovi"]
 
 def test_every_contract_command_is_registered():
     choices = build_parser()._subparsers._group_actions[0].choices
-    assert set(COMMANDS) == {"run", "check", "detect", "link", "emulate", "sim", "bench", "qr"}
+    assert set(COMMANDS) == {"run", "check", "detect", "link", "emulate", "sim", "bench", "qr", "world"}
     assert set(choices) == set(COMMANDS)
 
 
