@@ -167,3 +167,208 @@ def evaluate(run: Run, criteria: list[Criterion]) -> list[dict]:
             item["error"] = note
         out.append(item)
     return out
+
+
+# ---------------------------------------------------------------------- geometry against the world
+
+
+def _points(c: Criterion, key: str = "points") -> list[tuple[float, float]]:
+    pts = c.args.get(key)
+    if not isinstance(pts, list) or not pts:
+        raise KeyError(f"args.{key}: a list of [x, y] is needed")
+    return [(float(p[0]), float(p[1])) for p in pts]
+
+
+@metric
+def closest_approach_m(run: Run, c: Criterion) -> float:
+    """For each of args.points [[x, y], ...], how close the true path came (metres); ``stat`` over the points."""
+    recs = window(run, c)
+    xy = np.array([[r["x"], r["y"]] for r in recs])
+    return reduce([float(np.min(np.hypot(xy[:, 0] - px, xy[:, 1] - py))) for px, py in _points(c)], c.stat)
+
+
+@metric
+def radius_m(run: Run, c: Criterion) -> float:
+    """Distance of the true position from args.center [x, y], metres, per record."""
+    cx, cy = (float(v) for v in c.args["center"])
+    return _series(run, c, lambda r: math.hypot(r["x"] - cx, r["y"] - cy))
+
+
+def _tape(run: Run, c: Criterion) -> np.ndarray:
+    tapes = [t for t in run.world.tape if c.target is None or t.name == c.target]
+    if not tapes:
+        raise KeyError(f"no tape named {c.target!r}")
+    return np.array(tapes[0].polyline(0.005))
+
+
+def _nearest_on(poly: np.ndarray, x: float, y: float) -> tuple[float, float]:
+    """(distance to the polyline, arc length of the nearest point along it)."""
+    a, b = poly[:-1], poly[1:]
+    d = b - a
+    span = np.maximum((d ** 2).sum(axis=1), 1e-12)
+    f = np.clip(((x - a[:, 0]) * d[:, 0] + (y - a[:, 1]) * d[:, 1]) / span, 0.0, 1.0)
+    px, py = a[:, 0] + f * d[:, 0], a[:, 1] + f * d[:, 1]
+    dist = np.hypot(px - x, py - y)
+    i = int(np.argmin(dist))
+    lengths = np.concatenate([[0.0], np.cumsum(np.sqrt(span))])
+    return float(dist[i]), float(lengths[i] + f[i] * math.sqrt(span[i]))
+
+
+def _reference(r: dict, ahead: float) -> tuple[float, float]:
+    return r["x"] + ahead * math.cos(r["theta"]), r["y"] + ahead * math.sin(r["theta"])
+
+
+@metric
+def tape_distance_m(run: Run, c: Criterion) -> float:
+    """Lateral error: metres from the robot's centre (or args.ahead metres in front of it) to the named tape's
+    centre line, per record."""
+    poly, ahead = _tape(run, c), float(c.args.get("ahead", 0.0))
+    return _series(run, c, lambda r: _nearest_on(poly, *_reference(r, ahead))[0])
+
+
+@metric
+def tape_progress(run: Run, c: Criterion) -> float:
+    """Laps of the named (closed) tape driven in the window: unwrapped progress of the nearest point along it,
+    over its length (1.0 = one lap; negative = backwards). For an open tape: the fraction of it."""
+    poly, ahead = _tape(run, c), float(c.args.get("ahead", 0.0))
+    length = float(np.sum(np.hypot(*(poly[1:] - poly[:-1]).T)))
+    along = [_nearest_on(poly, *_reference(r, ahead))[1] for r in window(run, c)]
+    if len(along) < 2:
+        return 0.0
+    total = 0.0
+    for a, b in zip(along, along[1:]):
+        step = b - a
+        if step > length / 2:  # crossed the seam of a closed tape backwards
+            step -= length
+        elif step < -length / 2:
+            step += length
+        total += step
+    return total / length
+
+
+@metric
+def obstacle_gap_m(run: Run, c: Criterion) -> float:
+    """Clearance between the robot's footprint and the nearest wall or box edge (args.boxes_only: boxes), metres,
+    per record; only objects present at each record's time count."""
+    from rovi.world.plant import distance_to_segments
+    from rovi.world.timeline import Timeline
+
+    radius = run.config.world.footprint_radius_m
+    boxes_only = bool(c.args.get("boxes_only", False))
+    timeline = Timeline(run.world)
+    out = []
+    for r in window(run, c):
+        timeline.advance(r["t"])
+        snap = timeline.snapshot(r["t"])
+        segs = [] if boxes_only else [((w.start[0], w.start[1]), (w.end[0], w.end[1])) for w in snap.walls]
+        for box in snap.boxes:
+            if c.target is None or box.name == c.target:
+                k = box.corners()
+                segs += [(k[i], k[(i + 1) % 4]) for i in range(4)]
+        if segs:
+            out.append(distance_to_segments(r["x"], r["y"], segs) - radius)
+    return reduce(out, c.stat)
+
+
+@metric
+def target_range_m(run: Run, c: Criterion) -> float:
+    """Floor distance from the robot's centre to the named ball, metres, per record (the ball's true position)."""
+    from rovi.world.timeline import Timeline
+
+    timeline = Timeline(run.world)
+    ball = next((b for b in run.world.balls if b.name == c.target), None)
+    if ball is None:
+        raise KeyError(f"no ball named {c.target!r}")
+    out = []
+    for r in window(run, c):
+        timeline.advance(r["t"])
+        bx, by = timeline.ball_position(ball, r["t"])
+        out.append(math.hypot(bx - r["x"], by - r["y"]))
+    return reduce(out, c.stat)
+
+
+# ---------------------------------------------------------------------- what the robot did, from the backend
+
+
+def segments(run: Run, c: Criterion) -> list[dict]:
+    """Spans with any motor output (backend ``motors`` != 0), each with its duration and true motion."""
+    min_s = float(c.args.get("min_s", 0.3))
+    out, start = [], None
+    recs = window(run, c)
+    for prev, r in zip(recs, recs[1:] + [None]):
+        moving = any(prev["motors"] or [])
+        if moving and start is None:
+            start = prev
+        if start is not None and (r is None or not any(r["motors"] or [])):
+            end = prev
+            if end["t"] - start["t"] >= min_s:
+                dx, dy = end["x"] - start["x"], end["y"] - start["y"]
+                th = start["theta"]
+                fwd, left = dx * math.cos(th) + dy * math.sin(th), -dx * math.sin(th) + dy * math.cos(th)
+                turn = math.atan2(math.sin(end["theta"] - th), math.cos(end["theta"] - th))
+                out.append({"t": start["t"], "duration_s": end["t"] - start["t"], "forward_m": fwd, "left_m": left,
+                            "turn_rad": turn, "kind": _kind(fwd, left, turn)})
+            start = None
+    return out
+
+
+def _kind(fwd: float, left: float, turn: float) -> str:
+    if abs(turn) > 0.35 and abs(turn) * 0.1 > max(abs(fwd), abs(left)):  # mostly a turn on the spot
+        return "left" if turn > 0 else "right"
+    if abs(left) > abs(fwd):
+        return "left" if left > 0 else "right"
+    return "forward" if fwd > 0 else "backward"
+
+
+@metric
+def move_mismatches(run: Run, c: Criterion) -> float:
+    """How far the robot's moves (spans of motor output >= args.min_s, classified forward / backward / left /
+    right by the true motion) are from args.expect, e.g. [forward, backward, right, left]: edit distance (0 = exact)."""
+    got = [s["kind"] for s in segments(run, c)]
+    want = [str(k) for k in c.args.get("expect", [])]
+    run.extra.setdefault("moves", {})[c.label] = got
+    return edit_distance(got, want, lambda a, b: a == b)
+
+
+def edit_distance(got: list, want: list, same: Callable) -> float:
+    """Insertions, deletions and substitutions turning ``got`` into ``want``."""
+    d = list(range(len(want) + 1))
+    for i, g in enumerate(got, 1):
+        prev, d[0] = d[0], i
+        for j, w in enumerate(want, 1):
+            prev, d[j] = d[j], min(d[j] + 1, d[j - 1] + 1, prev + (not same(g, w)))
+    return float(d[len(want)])
+
+
+@metric
+def move_duration_s(run: Run, c: Criterion) -> float:
+    """Duration of each move (span of motor output >= args.min_s), seconds; ``stat`` over the moves."""
+    return reduce([s["duration_s"] for s in segments(run, c)], c.stat)
+
+
+@metric
+def rgb_error(run: Run, c: Criterion) -> float:
+    """Largest |channel - args.expect[r, g, b]| of the board's RGB LED args.index (default 0), per record."""
+    want, index = c.args.get("expect"), int(c.args.get("index", 0))
+    if not isinstance(want, list) or len(want) != 3:
+        raise KeyError("args.expect: [r, g, b] is needed")
+    return _series(run, c, lambda r: max(abs(a - b) for a, b in zip(r["rgb"][index], want)) if r.get("rgb") else None)
+
+
+@metric
+def servo_mismatches(run: Run, c: Criterion) -> float:
+    """Edit distance between the pulses servo args.servo settled at (held >= args.hold_s, default 0.1 s, in µs
+    within args.tolerance_us, default 20) and args.expect, e.g. [1800, 1200, 1500] (0 = exact)."""
+    servo, hold = int(c.args.get("servo", 0)), float(c.args.get("hold_s", 0.1))
+    tol = float(c.args.get("tolerance_us", 20))
+    settled: list[float] = []
+    since, value = None, None
+    for r in window(run, c):
+        pulse = (r.get("servos") or [0] * (servo + 1))[servo]
+        if value is None or abs(pulse - value) > 2:
+            since, value = r["t"], pulse
+        elif r["t"] - since >= hold and pulse and (not settled or abs(settled[-1] - pulse) > tol):
+            settled.append(pulse)
+    want = [float(v) for v in c.args.get("expect", [])]
+    run.extra.setdefault("servos", {})[c.label] = settled
+    return edit_distance(settled, want, lambda a, b: abs(a - b) <= tol)

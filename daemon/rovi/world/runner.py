@@ -141,6 +141,8 @@ def run_scenario(scenario: Scenario, backend: str = "emulator", seed: int | None
     if sim.records and sim.records[-1].get("odo"):
         last = sim.records[-1]
         figures["odometry_error_m"] = round(math.hypot(last["odo"][0] - last["x"], last["odo"][1] - last["y"]), 4)
+    if run.extra:
+        figures["seen"] = run.extra  # what move/servo metrics read off the run, to compare with expectations
     result = Result(scenario.name, backend, config.world.seed, error is None and all(c["ok"] for c in criteria),
                     criteria, round(world_s, 2), figures, error=error)
     if plot:
