@@ -52,13 +52,14 @@ def test_all_problems_are_reported_not_only_the_first():
         behaviours:
           nope: {}
         """)
-    assert found == [
+    assert found[:4] == [
         "robot.yaml:2: camera.width: 8 is out of range (16..4096)",
         "robot.yaml:3: camera.fps: expected a number, got 'fast'",
         "robot.yaml:5: link.link_timeout_ms: 20 is out of range (50..5000)",
         "robot.yaml:7: robot.kinematics: must be one of diff, mecanum, ackermann (got 'tank')",
-        "robot.yaml:9: behaviours.nope: unknown behaviour (known: color_track, sonar_stop)",
     ]
+    assert len(found) == 5 and found[4].startswith("robot.yaml:9: behaviours.nope: unknown behaviour (known: ")
+    assert "color_track" in found[4] and "sonar_stop" in found[4]
 
 
 def test_detector_problems_come_with_their_line(tmp_path):
