@@ -23,7 +23,24 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="run the shipped demo config (synthetic camera, built-in emulator) and exit")
     parser.add_argument("--duration", type=float, default=None,
                         help=f"stop after this many seconds (default: forever; --demo: {DEMO_SECONDS:g})")
+    parser.add_argument("--print", action="store_true",
+                        help="print the report behaviour's JSON lines (what the detectors see) to stdout; "
+                             "adds report with its defaults when the config has none")
     parser.set_defaults(func=_run)
+
+
+def enable_print(config, stream) -> list:
+    """Point every report behaviour at ``stream``, adding one (journal off: stdout only) if there is none."""
+    from rovi.motion.behaviour import Env
+    from rovi.motion.behaviours.report import Report
+
+    reports = [b for b in config.behaviours if isinstance(b, Report)]
+    if not reports:
+        reports = [Report(Report.Params(journal=False), Env(config.robot, config.pid))]
+        config.behaviours.append(reports[0])
+    for report in reports:
+        report.enable_print(stream)
+    return reports
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -38,6 +55,8 @@ def _run(args: argparse.Namespace) -> int:
     if duration is not None and duration <= 0:
         print("rovi run: --duration must be > 0", file=sys.stderr)
         return 2
+    if args.print:
+        enable_print(config, sys.stdout)
     logs.setup(config.logging.level, "stderr" if args.demo else config.logging.target)
     daemon = Daemon(config)
     daemon.install_signal_handlers()
