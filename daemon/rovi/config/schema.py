@@ -164,9 +164,11 @@ class PidConfig:
     wheel: WheelPid = opt(factory=lambda: WheelPid(kp=0.8, ki=0.2, kd=0.0))
     heading: PidGains = opt(factory=lambda: PidGains(kp=2.5, ki=0.0, kd=0.15),
                             doc="host PID turning toward a target (error: offset from the image centre, -1..1)")
-    turn: PidGains = opt(factory=lambda: PidGains(kp=3.0, ki=0.5, kd=0.1, i_limit=0.3, out_limit=2.0,
-                                                  d_filter_s=0.05, friction=0.0),
-                         doc="host PID turning to a heading on odometry (error: rad, output: rad/s)")
+    turn: PidGains = opt(factory=lambda: PidGains(kp=4.0, ki=0.5, kd=0.1, i_limit=0.3, out_limit=2.0,
+                                                  d_filter_s=0.05),
+                         doc="host PID turning in place to a heading on odometry (error: rad, output: rad/s)")
+    steer: PidGains = opt(factory=lambda: PidGains(kp=3.0, ki=0.0, kd=0.1, out_limit=2.0, d_filter_s=0.05),
+                          doc="host PID steering while driving to a point on odometry (error: rad, output: rad/s)")
 
 
 @dataclass
