@@ -1,11 +1,13 @@
 """What the robot's camera sees: the world at a time, drawn from a camera pose.
 
-The floor (its colour, speckle, lighting gradient, tape and flat cards) is one top-down
-texture, rebuilt only when the timeline says tape or a flat card appeared or vanished, and
-mapped into the image by the floor plane's homography. Everything standing on it (walls, box
-faces, balls, upright cards, traffic lights) is drawn over it far to near; polygons are
-clipped against the camera's near plane first, so one that reaches behind the camera still
-draws right. Last come the camera's imperfections: exposure drift, blur, noise, JPEG.
+The floor (its colour, speckle, lighting gradient and tape) is one top-down texture, rebuilt
+only when the timeline says tape or a flat card appeared or vanished, and mapped into the
+image by the floor plane's homography. Everything on it (cards, flat or upright, walls, box
+faces, balls, traffic lights) is drawn over it far to near; polygons are clipped against the
+camera's near plane first, so one that reaches behind the camera still draws right. Cards,
+flat ones too, are warped from their own mip-mapped bitmaps rather than painted into the
+floor texture: at the floor's few millimetres per texel a QR code would not be readable.
+Last come the camera's imperfections: exposure drift, blur, noise, JPEG.
 
 Pixel convention: integer coordinates are pixel centres (as ``camera.project`` and OpenCV's
 drawing use them). Colours stay inside the shipped LAB thresholds: shading scales a palette
@@ -239,9 +241,6 @@ class Renderer:
             tex[:] = base.astype(np.uint8)
         for tape in snap.tape:
             self._draw_tape(tex, tape.polyline(), tape.width / s, color_bgr(tape.color))
-        for card in snap.cards:
-            if not card.upright:
-                self._draw_flat_card(tex, card)
         if f.gradient:
             light = 1 + f.gradient * np.linspace(-0.5, 0.5, nx, dtype=np.float32)
             tex = np.clip(tex * light[None, :, None], 0, 255).astype(np.uint8)
@@ -256,39 +255,11 @@ class Renderer:
             if length == 0:
                 continue
             n = np.array([-d[1], d[0]]) / length * half
-            cv2.fillPoly(tex, [_fixed(np.array([a + n, b + n, b - n, a - n]))], color, cv2.LINE_AA, _SHIFT)
+            fill_convex(tex, np.array([a + n, b + n, b - n, a - n]), color)
         closed = len(pts) > 2 and np.allclose(pts[0], pts[-1])
         # round joins, so bends have no notches (and the seams between segments are covered)
         for p in pts if closed else pts[1:-1]:
-            cv2.circle(tex, tuple(int(v) for v in _fixed(p)), int(round(half * _ONE)), color, -1, cv2.LINE_AA, _SHIFT)
-
-    def _draw_flat_card(self, tex: np.ndarray, card: Card) -> None:
-        levels, edge = self._card_texture(card)
-        s = self._tex_to_world[0, 0]
-        level = min(len(levels) - 1, max(0, int(math.floor(math.log2(levels[0].shape[0] * s / edge)))))
-        bitmap = levels[level]
-        yaw = math.radians(card.yaw_deg)
-        up, right = np.array([math.cos(yaw), math.sin(yaw)]), np.array([math.sin(yaw), -math.cos(yaw)])
-        centre = np.array(card.position[:2], dtype=np.float64)
-        g = self._card_grid(levels[0].shape[0], level, edge)  # bitmap px -> card (a right, b up)
-        world = np.column_stack([right, up, centre]) @ g  # 2x3: bitmap px -> world xy
-        a = np.linalg.inv(self._tex_to_world)
-        m = (a @ np.vstack([world, [0, 0, 1]]))[:2]
-        corners = self._world_to_tex(centre + np.array([[-1, 1], [1, 1], [1, -1], [-1, -1]]) @ np.stack([right, up])
-                                     * edge / 2)
-        box = _bbox(corners, (tex.shape[1], tex.shape[0]), 2)
-        if box is None:
-            return
-        x0, y0, x1, y1 = box
-        m = m.copy()
-        m[:, 2] -= (x0, y0)
-        m = np.vstack([m, [0, 0, 1]])
-        roi = tex[y0:y1, x0:x1]
-        warped = cv2.warpAffine(bitmap, np.linalg.inv(m)[:2], (x1 - x0, y1 - y0),
-                                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
-        mask = np.zeros(roi.shape[:2], np.uint8)
-        cv2.fillPoly(mask, [_fixed(corners - (x0, y0))], 255, cv2.LINE_AA, _SHIFT)
-        _blend(roi, warped, mask)
+            fill_ellipse(tex, (float(p[0]), float(p[1]), half, half, 0.0), color)
 
     def _draw_floor(self, pose: CameraPose) -> np.ndarray:
         cam = self.cam
@@ -313,7 +284,7 @@ class Renderer:
                             borderMode=cv2.BORDER_CONSTANT, borderValue=self.outside)
         sky = _clip_halfplane(rect, horizon, 0.0)
         if len(sky) >= 3:
-            cv2.fillPoly(frame, [_fixed(sky)], self.outside, cv2.LINE_AA, _SHIFT)
+            fill_convex(frame, sky, self.outside)
         return frame
 
     # -- things standing on the floor -------------------------------------------------------
@@ -331,9 +302,8 @@ class Renderer:
             todo.append((np.array([xy[0], xy[1], ball.radius]), ball.radius,
                          lambda b=ball, p=xy: [self._ball(pose, b, p)]))
         for card in snap.cards:
-            if card.upright:
-                _, centre, radius = self._static(card, self._card_geometry)
-                todo.append((centre, radius, lambda c=card: [self._card(pose, c)]))
+            _, centre, radius = self._static(card, self._card_geometry)
+            todo.append((centre, radius, lambda c=card: [self._card(pose, c)]))
         for light, state in snap.lights:
             _, centre, radius = self._static(light, self._light_geometry)
             todo.append((centre, radius, lambda lt=light, s=state: [self._light(pose, lt, s)]))
@@ -402,9 +372,8 @@ class Renderer:
         box = None if uv is None else _bbox(uv, self._size)
         if box is None:
             return None
-        pts = _fixed(uv)
         return _Item(_distance(pose, world), box, world, (world[0], _towards(normal, world[0], pose)),
-                     lambda frame: cv2.fillPoly(frame, [pts], color, cv2.LINE_AA, _SHIFT))
+                     lambda frame: fill_convex(frame, uv, color))
 
     def _ball(self, pose: CameraPose, ball: Ball, xy: tuple[float, float]) -> _Item | None:
         centre = np.array([xy[0], xy[1], ball.radius])
@@ -420,12 +389,18 @@ class Renderer:
                      lambda frame: _draw_ball(frame, box, e, color))
 
     def _card_geometry(self, card: Card) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(world quad, centre, face normal, right, up) of an upright card."""
+        """(world quad, centre, face normal, right, up) of a card; "up" is the printed symbol's top.
+
+        A flat card's top points along its yaw, so a robot heading that way reads it upright.
+        """
         _, edge = self._card_texture(card)
-        yaw = math.radians(card.yaw_deg)
-        normal = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-        right, up = np.array([-normal[1], normal[0], 0.0]), np.array([0, 0, 1.0])
-        centre = np.array([card.position[0], card.position[1], card.elevation + edge / 2])
+        c, s = math.cos(math.radians(card.yaw_deg)), math.sin(math.radians(card.yaw_deg))
+        if card.upright:
+            normal, right, up = np.array([c, s, 0.0]), np.array([-s, c, 0.0]), np.array([0, 0, 1.0])
+            centre = np.array([card.position[0], card.position[1], card.elevation + edge / 2])
+        else:
+            normal, right, up = np.array([0, 0, 1.0]), np.array([s, -c, 0.0]), np.array([c, s, 0.0])
+            centre = np.array([card.position[0], card.position[1], 0.0])
         quad = centre + np.array([[-1, 1], [1, 1], [1, -1], [-1, -1]]) @ np.stack([right, up]) * (edge / 2)
         return quad, centre, normal, right, up
 
@@ -436,10 +411,8 @@ class Renderer:
         if box is None:
             return None
         plane = (centre, _towards(normal, centre, pose))
-        pts = _fixed(uv)
         if (pose.center - centre) @ normal <= 0:
-            return _Item(_distance(pose, world), box, world, plane,
-                         lambda frame: cv2.fillPoly(frame, [pts], _CARD_BACK, cv2.LINE_AA, _SHIFT))
+            return _Item(_distance(pose, world), box, world, plane, lambda frame: fill_convex(frame, uv, _CARD_BACK))
         levels, edge = self._card_texture(card)
         r, c = pose.rotation, pose.center
         card_to_image = self.k @ np.column_stack([r @ right, r @ up, r @ (centre - c)])
@@ -453,7 +426,7 @@ class Renderer:
             warped = cv2.warpPerspective(levels[level], to_bitmap, (x1 - x0, y1 - y0),
                                          flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
             mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
-            cv2.fillPoly(mask, [pts - np.array([x0, y0], np.int32) * _ONE], 255, cv2.LINE_AA, _SHIFT)
+            fill_convex(mask, uv - (x0, y0), 255)
             _blend(frame[y0:y1, x0:x1], warped, mask)
 
         return _Item(_distance(pose, world), box, world, plane, draw)
@@ -488,18 +461,22 @@ class Renderer:
         box = _bbox(np.vstack([uv for uv, _ in shapes]), self._size)
         if box is None:
             return None
+        discs = []
         if (pose.center - centre) @ normal > 0:
             for lamp, disc in zip(_LAMPS, lamps):
                 uv = self._polygon(pose, disc)
-                if uv is not None:
+                if uv is not None and len(uv) == len(disc):  # wholly in front: its image is an ellipse
+                    (u, v), (du, dv), angle = cv2.fitEllipse(uv.astype(np.float32))
                     lit = color_bgr(lamp)
-                    shapes.append((uv, lit if lamp == state else tuple(int(c * 0.25) + 20 for c in lit)))
-        fixed = [(_fixed(uv), color) for uv, color in shapes]
+                    discs.append(((u, v, du / 2, dv / 2, angle),
+                                  lit if lamp == state else tuple(int(c * 0.25) + 20 for c in lit)))
         world = np.vstack([housing, pole])
 
         def draw(frame: np.ndarray) -> None:
-            for pts, color in fixed:
-                cv2.fillPoly(frame, [pts], color, cv2.LINE_AA, _SHIFT)
+            for uv, color in shapes:
+                fill_convex(frame, uv, color)
+            for e, color in discs:
+                fill_ellipse(frame, e, color)
 
         return _Item(_distance(pose, world), box, world, (centre, _towards(normal, centre, pose)), draw)
 
@@ -596,27 +573,101 @@ def _clip_halfplane(poly: np.ndarray, line: np.ndarray, eps: float) -> np.ndarra
     return np.array(out).reshape(-1, 2)
 
 
-def _blend(roi: np.ndarray, src: np.ndarray, mask: np.ndarray) -> None:
-    """roi = src where mask is 255, roi where 0, linear between (in place)."""
-    a = mask.astype(np.float32)[:, :, None] * np.float32(1 / 255)
+def _blend(roi: np.ndarray, src: np.ndarray, cover: np.ndarray) -> None:
+    """roi = src where ``cover`` is 1 (or a uint8 mask 255), roi where 0, linear between (in place)."""
+    a = cover.astype(np.float32) * np.float32(1 / 255) if cover.dtype == np.uint8 else cover.astype(np.float32)
+    if roi.ndim == 3:
+        a = a[:, :, None]
     roi[:] = (roi + (src.astype(np.float32) - roi) * a + 0.5).astype(np.uint8)
 
 
 def _draw_ball(frame: np.ndarray, box: tuple[int, int, int, int], e: tuple[float, float, float, float, float],
                color: np.ndarray) -> None:
-    """A Lambert-shaded sphere outline, lit from the upper left, blended in with anti-aliased edges."""
+    """A Lambert-shaded sphere outline, lit from the upper left, blended in by its pixel coverage."""
     x0, y0, x1, y1 = box
-    u, v, a, b, angle = e
-    roi = frame[y0:y1, x0:x1]
-    mask = np.zeros(roi.shape[:2], np.uint8)
-    cv2.ellipse(mask, (int(round((u - x0) * _ONE)), int(round((v - y0) * _ONE))),
-                (int(round(a * _ONE)), int(round(b * _ONE))), angle, 0, 360, 255, -1, cv2.LINE_AA, _SHIFT)
-    ys, xs = np.mgrid[y0:y1, x0:x1].astype(np.float32)
-    c, s = math.cos(math.radians(angle)), math.sin(math.radians(angle))
-    # pixel -> unit disc in the ellipse's axes, then back to image directions for the light
-    p, q = ((xs - u) * c + (ys - v) * s) / a, (-(xs - u) * s + (ys - v) * c) / b
-    nx, ny = p * c - q * s, p * s + q * c
+    cover, (nx, ny) = _ellipse_cover(box, e)
     nz = np.sqrt(np.maximum(0.0, 1.0 - nx * nx - ny * ny))
     lit = np.maximum(0.0, nx * _BALL_LIGHT[0] + ny * _BALL_LIGHT[1] + nz * _BALL_LIGHT[2])
     shaded = color * (0.7 + 0.4 * lit)[:, :, None]
-    _blend(roi, np.clip(shaded, 0, 255), mask)
+    _blend(frame[y0:y1, x0:x1], shaded, cover)
+
+
+def _ellipse_cover(box: tuple[int, int, int, int],
+                   e: tuple[float, float, float, float, float]) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """Coverage (0-1) of each pixel of ``box`` by ellipse ``e``, and each pixel's position in the
+    unit disc the ellipse is the image of (in image directions)."""
+    x0, y0, x1, y1 = box
+    u, v, a, b, angle = e
+    ys, xs = np.mgrid[y0:y1, x0:x1].astype(np.float32)
+    dx, dy = xs - np.float32(u), ys - np.float32(v)
+    c, s = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+    p, q = (dx * c + dy * s) / a, (-dx * s + dy * c) / b
+    rho = np.maximum(np.sqrt(p * p + q * q), 1e-6)
+    # signed distance to the outline along the ray from the centre: exact for a circle, close for an ellipse
+    cover = np.clip(0.5 + np.sqrt(dx * dx + dy * dy) * (1 / rho - 1), 0, 1)
+    return cover, (p * c - q * s, p * s + q * c)
+
+
+def fill_ellipse(img: np.ndarray, e: tuple[float, float, float, float, float], color: BGR | int) -> None:
+    """Paint ellipse (u, v, semi-axis, semi-axis, angle_deg) in one colour, edges by coverage."""
+    u, v, a, b, _ = e
+    r = max(a, b)
+    box = _bbox(np.array([[u - r, v - r], [u + r, v + r]]), (img.shape[1], img.shape[0]))
+    if box is not None:
+        x0, y0, x1, y1 = box
+        cover, _ = _ellipse_cover(box, e)
+        _blend(img[y0:y1, x0:x1], np.full(img[y0:y1, x0:x1].shape, color, np.float32), cover)
+
+
+_BAND = 2  # pixels each side of an edge whose value comes from coverage rather than from fillPoly
+_ACROSS = np.arange(-2 * _BAND, 2 * _BAND + 1)  # minor-axis offsets that reach _BAND across a 45-degree edge
+
+
+def fill_convex(img: np.ndarray, uv: np.ndarray, color: BGR | int) -> None:
+    """Paint a convex polygon (pixel coordinates, any winding) with area-true anti-aliased edges.
+
+    OpenCV's fillPoly grows a shape by up to a pixel (LINE_AA too, and it does not anti-alias
+    horizontal edges), which puts corners a pixel off. So fillPoly paints the inside, and every
+    pixel within _BAND of an edge is then set from its coverage: 0.5 + the signed distance to
+    the nearest edge, clipped to 0-1 (exact along an edge, close at a corner).
+    """
+    h, w = img.shape[:2]
+    m = _BAND + 2  # clip to just outside the image: sane coordinates, and the new edges' bands fall outside
+    for line in ((1, 0, m), (-1, 0, w - 1 + m), (0, 1, m), (0, -1, h - 1 + m)):
+        uv = _clip_halfplane(uv, np.array(line, dtype=np.float64), 0.0)
+        if len(uv) < 3:
+            return
+    d = np.roll(uv, -1, axis=0) - uv
+    length = np.hypot(d[:, 0], d[:, 1])
+    keep = length > 1e-9
+    uv, d, length = uv[keep], d[keep], length[keep]
+    area = float(np.sum(uv[:, 0] * np.roll(uv[:, 1], -1) - np.roll(uv[:, 0], -1) * uv[:, 1]))
+    if len(uv) < 3 or abs(area) < 1e-9:
+        return
+    normals = np.stack([-d[:, 1], d[:, 0]], axis=1) / length[:, None] * math.copysign(1.0, area)  # inwards
+    offsets = -np.sum(normals * uv, axis=1)
+    xs, ys = _edge_band(uv, d, w, h)
+    before = img[ys, xs].astype(np.float32)
+    cv2.fillPoly(img, [_fixed(uv)], color, cv2.LINE_8, _SHIFT)
+    inside = (xs[:, None] * normals[:, 0] + ys[:, None] * normals[:, 1] + offsets).min(axis=1)
+    cover = np.clip(0.5 + inside, 0, 1).astype(np.float32)
+    if img.ndim == 3:
+        cover = cover[:, None]
+    img[ys, xs] = (before + (np.asarray(color, np.float32) - before) * cover + 0.5).astype(np.uint8)
+
+
+def _edge_band(uv: np.ndarray, d: np.ndarray, w: int, h: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (x, y) within _BAND of the polygon's edges, inside a w x h image (repeats allowed)."""
+    xs, ys = [], []
+    for (ax, ay), (dx, dy) in zip(uv, d):
+        major = abs(dx) >= abs(dy)
+        a0, a1, da, b0, db = (ax, ax + dx, dx, ay, dy) if major else (ay, ay + dy, dy, ax, dx)
+        along = np.arange(math.floor(min(a0, a1)) - _BAND, math.ceil(max(a0, a1)) + _BAND + 1)
+        t = np.clip((along - a0) / da, 0.0, 1.0)
+        across = np.round(b0 + t * db).astype(np.int64)[:, None] + _ACROSS
+        along = np.broadcast_to(along[:, None], across.shape)
+        xs.append((along if major else across).ravel())
+        ys.append((across if major else along).ravel())
+    x, y = np.concatenate(xs), np.concatenate(ys)
+    ok = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+    return x[ok], y[ok]
