@@ -1,20 +1,37 @@
 """Behaviour plug-ins, one module each; ``build_behaviours`` turns the config section into instances.
 
-To add a behaviour: write ``rovi/motion/behaviours/NAME.py`` with a ``Behaviour`` subclass whose
-``name = "NAME"``, decorate it with ``@register``, and list it under ``behaviours:`` in the config.
+A config key under ``behaviours:`` names a behaviour found, in this order:
+
+1. ``module:`` in its parameters: a Python file (``/path/to/thing.py``, relative to the config file) or
+   an importable module (``pkg.mod``), so a student adds a behaviour without editing the installed rovi;
+2. a module of this package, ``rovi/motion/behaviours/NAME.py``;
+3. an entry point ``NAME`` in the group ``rovi.behaviours`` of an installed distribution
+   (``pkg.mod`` or ``pkg.mod:Class``).
+
+In the module, the behaviour is the ``Behaviour`` subclass whose ``name`` is the config key, or the only
+one it defines. A plug-in that fails to import is reported at its own ``file:line``. See docs/behaviours.md.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
+import importlib.metadata
 import importlib.util
+import inspect
 import pkgutil
+import re
+import sys
+import traceback
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 from rovi.config.fields import Context, build, is_invalid
 from rovi.motion.behaviour import Behaviour, Env
 
 REGISTRY: dict[str, type[Behaviour]] = {}
+ENTRY_POINT_GROUP = "rovi.behaviours"
 
 
 def register(cls: type[Behaviour]) -> type[Behaviour]:
@@ -22,8 +39,116 @@ def register(cls: type[Behaviour]) -> type[Behaviour]:
     return cls
 
 
+def builtin_behaviours() -> list[str]:
+    return sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
+
+
+def _entry_points() -> dict[str, importlib.metadata.EntryPoint]:
+    return {ep.name: ep for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
+
+
 def known_behaviours() -> list[str]:
-    return sorted(m.name for m in pkgutil.iter_modules(__path__))
+    return sorted(set(builtin_behaviours()) | set(_entry_points()))
+
+
+class PluginError(Exception):
+    """A behaviour that cannot be loaded; ``key`` is the config key the problem belongs to."""
+
+    def __init__(self, message: str, key: str | None = None):
+        super().__init__(message)
+        self.key = key
+
+
+def _origin(exc: BaseException) -> str:
+    """``file:line`` of the user's code that raised ``exc`` (the deepest frame outside the import machinery)."""
+    if isinstance(exc, SyntaxError) and exc.filename:
+        return f"{exc.filename}:{exc.lineno or 1}"
+    frames = [f for f in traceback.extract_tb(exc.__traceback__) if not f.filename.startswith("<")]
+    return f"{frames[-1].filename}:{frames[-1].lineno}" if frames else "<unknown>"
+
+
+def _failed(exc: BaseException) -> PluginError:
+    return PluginError(f"{_origin(exc)}: {type(exc).__name__}: {exc}")
+
+
+def _load_file(path: Path, key: str) -> ModuleType:
+    # A fresh module per load: editing the file and re-running `rovi check` sees the new code.
+    name = "rovi_plugin_" + re.sub(r"\W", "_", key)
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise PluginError(f"cannot load {path} as Python (it must end in .py)")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses and typing look the module up by name
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:
+        sys.modules.pop(name, None)
+        raise _failed(exc) from exc
+    return module
+
+
+def _import(name: str) -> ModuleType:
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        if exc.name and (name == exc.name or name.startswith(exc.name + ".")):
+            raise PluginError(f"no module named {name!r}") from exc
+        raise _failed(exc) from exc
+    except Exception as exc:
+        raise _failed(exc) from exc
+
+
+def _pick(module: ModuleType, key: str) -> type[Behaviour]:
+    """The behaviour class ``module`` offers for config key ``key``."""
+    found = [obj for obj in vars(module).values()
+             if inspect.isclass(obj) and issubclass(obj, Behaviour) and obj is not Behaviour
+             and obj.__module__ == module.__name__]
+    named = [c for c in found if c.name == key]
+    if named:
+        return named[0]
+    if len(found) == 1:
+        return found[0]
+    where = getattr(module, "__file__", None) or module.__name__
+    if not found:
+        raise PluginError(f"{where} defines no Behaviour subclass")
+    raise PluginError(f"{where} defines {len(found)} behaviours ({', '.join(c.name or c.__name__ for c in found)}); "
+                      f"use one's name as the config key")
+
+
+def _checked(cls: Any, key: str) -> type[Behaviour]:
+    if not (inspect.isclass(cls) and issubclass(cls, Behaviour)):
+        raise PluginError(f"{cls!r} is not a rovi.motion.behaviour.Behaviour subclass")
+    if not dataclasses.is_dataclass(cls.Params) or "priority" not in {f.name for f in dataclasses.fields(cls.Params)}:
+        raise PluginError(f"{cls.__name__}.Params must be a dataclass with a 'priority' field")
+    if not cls.name:
+        cls.name = key  # the config key names a plug-in that did not name itself
+    return cls
+
+
+def resolve(key: str, module: str | None, ctx: Context) -> type[Behaviour]:
+    """The class for config key ``key``; ``module`` is its ``module:`` parameter. Raises PluginError."""
+    if module is not None:
+        if not module.strip():
+            raise PluginError("must name a .py file or an importable module", "module")
+        if module.endswith(".py") or "/" in module or "\\" in module:
+            path = ctx.resolve(module)
+            if not path.is_file():
+                raise PluginError(f"file not found: {path}", "module")
+            loaded = _load_file(path, key)
+        else:
+            loaded = _import(module)
+        return _checked(_pick(loaded, key), key)
+    if re.fullmatch(r"[A-Za-z_]\w*", key) and importlib.util.find_spec(f"{__name__}.{key}") is not None:
+        return _checked(_pick(_import(f"{__name__}.{key}"), key), key)
+    ep = _entry_points().get(key)
+    if ep is None:
+        raise PluginError(f"unknown behaviour (known: {', '.join(known_behaviours())}; "
+                          f"or give module: a .py file or module)")
+    try:
+        target = ep.load()
+    except Exception as exc:
+        raise PluginError(f"entry point {ep.value!r}: {_failed(exc)}") from exc
+    return _checked(_pick(target, key) if inspect.ismodule(target) else target, key)
 
 
 def build_behaviours(section: Any, env: Env, ctx: Context, detectors: dict[str, Any],
@@ -37,12 +162,20 @@ def build_behaviours(section: Any, env: Env, ctx: Context, detectors: dict[str, 
     out: list[Behaviour] = []
     for name, values in section.items():
         key = path + (str(name),)
-        if importlib.util.find_spec(f"{__name__}.{name}") is None:
-            ctx.problem(key, f"unknown behaviour (known: {', '.join(known_behaviours())})")
+        values = {} if values is None else values
+        if not isinstance(values, dict):
+            ctx.problem(key, f"expected a mapping of parameters, got {values!r:.40}")
             continue
-        importlib.import_module(f"{__name__}.{name}")
-        cls = REGISTRY[name]
-        params = build(cls.Params, values, key, ctx)
+        module = values.get("module")
+        if module is not None and not isinstance(module, str):
+            ctx.problem(key + ("module",), "expected a string: a .py file or a module name")
+            continue
+        try:
+            cls = resolve(str(name), module, ctx)
+        except PluginError as exc:
+            ctx.problem(key + ((exc.key,) if exc.key else ("module",) if module is not None else ()), str(exc))
+            continue
+        params = build(cls.Params, {k: v for k, v in values.items() if k != "module"}, key, ctx)
         if is_invalid(params):
             continue
         missing = [n for n in cls.needs_detectors if n not in detectors]
@@ -50,5 +183,8 @@ def build_behaviours(section: Any, env: Env, ctx: Context, detectors: dict[str, 
             ctx.problem(key, f"needs the '{needed}' detector under detectors:")
         if not missing:
             cls.check_detectors(params, detectors, ctx, key)
-        out.append(cls(params, env))
+        try:
+            out.append(cls(params, env))
+        except Exception as exc:
+            ctx.problem(key, str(_failed(exc)))
     return out
