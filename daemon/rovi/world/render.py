@@ -284,7 +284,7 @@ class Renderer:
                             borderMode=cv2.BORDER_CONSTANT, borderValue=self.outside)
         sky = _clip_halfplane(rect, horizon, 0.0)
         if len(sky) >= 3:
-            fill_convex(frame, sky, self.outside)
+            fill_convex(frame, sky, self.outside, exact=False)
         return frame
 
     # -- things standing on the floor -------------------------------------------------------
@@ -373,7 +373,7 @@ class Renderer:
         if box is None:
             return None
         return _Item(_distance(pose, world), box, world, (world[0], _towards(normal, world[0], pose)),
-                     lambda frame: fill_convex(frame, uv, color))
+                     lambda frame: fill_convex(frame, uv, color, exact=False))
 
     def _ball(self, pose: CameraPose, ball: Ball, xy: tuple[float, float]) -> _Item | None:
         centre = np.array([xy[0], xy[1], ball.radius])
@@ -474,7 +474,7 @@ class Renderer:
 
         def draw(frame: np.ndarray) -> None:
             for uv, color in shapes:
-                fill_convex(frame, uv, color)
+                fill_convex(frame, uv, color, exact=False)
             for e, color in discs:
                 fill_ellipse(frame, e, color)
 
@@ -619,55 +619,74 @@ def fill_ellipse(img: np.ndarray, e: tuple[float, float, float, float, float], c
         _blend(img[y0:y1, x0:x1], np.full(img[y0:y1, x0:x1].shape, color, np.float32), cover)
 
 
-_BAND = 2  # pixels each side of an edge whose value comes from coverage rather than from fillPoly
-_ACROSS = np.arange(-2 * _BAND, 2 * _BAND + 1)  # minor-axis offsets that reach _BAND across a 45-degree edge
+_BAND = 1.5  # pixels each side of an edge whose value comes from coverage (fillPoly overreaches by up to 1)
 
 
-def fill_convex(img: np.ndarray, uv: np.ndarray, color: BGR | int) -> None:
-    """Paint a convex polygon (pixel coordinates, any winding) with area-true anti-aliased edges.
+def fill_convex(img: np.ndarray, uv: np.ndarray, color: BGR | int, exact: bool = True) -> None:
+    """Paint a convex polygon (pixel coordinates, any winding) with anti-aliased edges.
 
     OpenCV's fillPoly grows a shape by up to a pixel (LINE_AA too, and it does not anti-alias
-    horizontal edges), which puts corners a pixel off. So fillPoly paints the inside, and every
-    pixel within _BAND of an edge is then set from its coverage: 0.5 + the signed distance to
-    the nearest edge, clipped to 0-1 (exact along an edge, close at a corner).
+    horizontal edges), which puts corners a pixel off. So, ``exact``, fillPoly paints the inside
+    and every pixel within _BAND of an edge is then set from its coverage: 0.5 + the signed
+    distance to the nearest edge, clipped to 0-1 (exact along an edge, close at a corner). That
+    costs about a millisecond for an image-wide wall, so walls and boxes, whose outline no
+    detector measures, take fillPoly's LINE_AA as it is (``exact=False``).
     """
     h, w = img.shape[:2]
-    m = _BAND + 2  # clip to just outside the image: sane coordinates, and the new edges' bands fall outside
+    m = 4  # clip to just outside the image: sane coordinates, and the new edges' bands fall outside it
     for line in ((1, 0, m), (-1, 0, w - 1 + m), (0, 1, m), (0, -1, h - 1 + m)):
         uv = _clip_halfplane(uv, np.array(line, dtype=np.float64), 0.0)
         if len(uv) < 3:
             return
+    if not exact:
+        cv2.fillPoly(img, [_fixed(uv)], color, cv2.LINE_AA, _SHIFT)
+        return
     d = np.roll(uv, -1, axis=0) - uv
     length = np.hypot(d[:, 0], d[:, 1])
     keep = length > 1e-9
     uv, d, length = uv[keep], d[keep], length[keep]
-    area = float(np.sum(uv[:, 0] * np.roll(uv[:, 1], -1) - np.roll(uv[:, 0], -1) * uv[:, 1]))
+    area = float(np.sum(uv[:, 0] * d[:, 1] - d[:, 0] * uv[:, 1]))
     if len(uv) < 3 or abs(area) < 1e-9:
         return
-    normals = np.stack([-d[:, 1], d[:, 0]], axis=1) / length[:, None] * math.copysign(1.0, area)  # inwards
-    offsets = -np.sum(normals * uv, axis=1)
-    xs, ys = _edge_band(uv, d, w, h)
-    before = img[ys, xs].astype(np.float32)
+    normals = (np.stack([-d[:, 1], d[:, 0]], axis=1) / length[:, None] * math.copysign(1.0, area)).astype(np.float32)
+    offsets = -np.sum(normals * uv, axis=1, dtype=np.float32)
+    xs, ys = _edge_band(uv, d, length, w, h)
+    if not len(xs):
+        cv2.fillPoly(img, [_fixed(uv)], color, cv2.LINE_8, _SHIFT)
+        return
+    # one channel-expanded flat index: numpy's row-wise fancy indexing of 3-byte pixels is several times slower
+    ch = img.shape[2] if img.ndim == 3 else 1
+    index = ((ys * w + xs)[:, None] * ch + np.arange(ch)).ravel()
+    flat = img.reshape(-1)
+    before = np.take(flat, index).reshape(-1, ch).astype(np.float32)
     cv2.fillPoly(img, [_fixed(uv)], color, cv2.LINE_8, _SHIFT)
-    inside = (xs[:, None] * normals[:, 0] + ys[:, None] * normals[:, 1] + offsets).min(axis=1)
-    cover = np.clip(0.5 + inside, 0, 1).astype(np.float32)
-    if img.ndim == 3:
-        cover = cover[:, None]
-    img[ys, xs] = (before + (np.asarray(color, np.float32) - before) * cover + 0.5).astype(np.uint8)
+    xf, yf = xs.astype(np.float32), ys.astype(np.float32)
+    inside = xf * normals[0, 0] + yf * normals[0, 1] + offsets[0]
+    for (nx, ny), c in zip(normals[1:], offsets[1:]):  # one pass per edge: a min over a short axis is slow
+        np.minimum(inside, xf * nx + yf * ny + c, out=inside)
+    cover = np.clip(inside + np.float32(0.5), 0, 1)[:, None]
+    flat[index] = (before + (np.asarray(color, np.float32).reshape(1, -1) - before) * cover + 0.5).astype(np.uint8).ravel()
 
 
-def _edge_band(uv: np.ndarray, d: np.ndarray, w: int, h: int) -> tuple[np.ndarray, np.ndarray]:
-    """Pixels (x, y) within _BAND of the polygon's edges, inside a w x h image (repeats allowed)."""
+def _edge_band(uv: np.ndarray, d: np.ndarray, length: np.ndarray, w: int, h: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (x, y) within _BAND of the polygon's edges and inside a w x h image (repeats allowed), float32."""
     xs, ys = [], []
-    for (ax, ay), (dx, dy) in zip(uv, d):
+    for (ax, ay), (dx, dy), n in zip(uv, d, length):
+        if max(ax, ax + dx) < -_BAND or min(ax, ax + dx) > w - 1 + _BAND or \
+                max(ay, ay + dy) < -_BAND or min(ay, ay + dy) > h - 1 + _BAND:
+            continue  # off the image (an edge the clipping made)
         major = abs(dx) >= abs(dy)
-        a0, a1, da, b0, db = (ax, ax + dx, dx, ay, dy) if major else (ay, ay + dy, dy, ax, dx)
-        along = np.arange(math.floor(min(a0, a1)) - _BAND, math.ceil(max(a0, a1)) + _BAND + 1)
-        t = np.clip((along - a0) / da, 0.0, 1.0)
-        across = np.round(b0 + t * db).astype(np.int64)[:, None] + _ACROSS
+        a0, da, b0, db = (ax, dx, ay, dy) if major else (ay, dy, ax, dx)
+        reach = math.ceil(_BAND * n / abs(da) + 0.5)  # across the minor axis, for _BAND across the edge
+        along = np.arange(math.floor(min(a0, a0 + da) - _BAND), math.ceil(max(a0, a0 + da) + _BAND) + 1,
+                          dtype=np.float32)
+        t = np.clip((along - np.float32(a0)) / np.float32(da), 0, 1)
+        across = np.round(b0 + t * np.float32(db))[:, None] + np.arange(-reach, reach + 1, dtype=np.float32)
         along = np.broadcast_to(along[:, None], across.shape)
         xs.append((along if major else across).ravel())
         ys.append((across if major else along).ravel())
-    x, y = np.concatenate(xs), np.concatenate(ys)
+    if not xs:
+        return np.empty(0, np.int64), np.empty(0, np.int64)
+    x, y = np.concatenate(xs).astype(np.int64), np.concatenate(ys).astype(np.int64)
     ok = (x >= 0) & (x < w) & (y >= 0) & (y < h)
     return x[ok], y[ok]
