@@ -185,6 +185,7 @@ class Renderer:
         self.k = np.array([[cam.fx, 0, cam.cx], [0, cam.fy, cam.cy], [0, 0, 1.0]])
         self.outside = color_bgr(world.floor.outside)
         self._size = (cam.width, cam.height)
+        self._blank = _solid((cam.height, cam.width, 3), self.outside)
         self._floor: np.ndarray | None = None
         self._floor_version: int | None = None
         f = world.floor
@@ -237,8 +238,7 @@ class Renderer:
             speckle = np.random.default_rng([self.seed, 1]).standard_normal((ny, nx, 1), dtype=np.float32)
             tex = np.clip(base + speckle * f.texture, 0, 255).astype(np.uint8)
         else:
-            tex = np.empty((ny, nx, 3), np.uint8)
-            tex[:] = base.astype(np.uint8)
+            tex = _solid((ny, nx, 3), tuple(int(c) for c in base))
         for tape in snap.tape:
             self._draw_tape(tex, tape.polyline(), tape.width / s, color_bgr(tape.color))
         if f.gradient:
@@ -262,30 +262,41 @@ class Renderer:
             fill_ellipse(tex, (float(p[0]), float(p[1]), half, half, 0.0), color)
 
     def _draw_floor(self, pose: CameraPose) -> np.ndarray:
-        cam = self.cam
-        w, h = cam.width, cam.height
-        frame = np.empty((h, w, 3), np.uint8)
-        r, c = pose.rotation, pose.center
-        floor_to_image = self.k @ np.column_stack([r[:, 0], r[:, 1], -r @ c])
-        # world z of the ray through pixel (u, v) is horizon . (u, v, 1): the floor is where it is negative
-        horizon = r[:, 2] @ np.linalg.inv(self.k)
-        rect = np.array([[-0.5, -0.5], [w - 0.5, -0.5], [w - 0.5, h - 0.5], [-0.5, h - 0.5]])
-        ground = _clip_halfplane(rect, -horizon, 1e-9 * np.linalg.norm(horizon))
-        if len(ground) < 3:
-            frame[:] = self.outside
+        w, h = self._size
+        frame = self._blank.copy()
+        f = self.world.floor
+        (x0, y0), (sx, sy) = f.origin, f.size
+        uv = self._polygon(pose, np.array([[x0, y0, 0], [x0 + sx, y0, 0], [x0 + sx, y0 + sy, 0], [x0, y0 + sy, 0.0]]))
+        box = None if uv is None else _bbox(uv, self._size)
+        if box is None:
             return frame
-        v0 = max(0, int(math.floor(ground[:, 1].min())))
-        v1 = min(h, int(math.ceil(ground[:, 1].max())) + 1)
-        frame[:v0] = self.outside
-        frame[v1:] = self.outside
-        to_tex = np.linalg.inv(floor_to_image @ self._tex_to_world) @ np.array([[1, 0, 0], [0, 1, v0], [0, 0, 1.0]])
-        cv2.warpPerspective(self._floor, to_tex, (w, v1 - v0), dst=frame[v0:v1],
-                            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                            borderMode=cv2.BORDER_CONSTANT, borderValue=self.outside)
-        sky = _clip_halfplane(rect, horizon, 0.0)
-        if len(sky) >= 3:
-            fill_convex(frame, sky, self.outside, exact=False)
+        r, c = pose.rotation, pose.center
+        to_tex = np.linalg.inv(self.k @ np.column_stack([r[:, 0], r[:, 1], -r @ c]) @ self._tex_to_world)
+        bx0, by0, bx1, by1 = box
+        self._warp_floor(frame, to_tex, box)
+        # world z of the ray through pixel (u, v) is horizon . (u, v, 1): where it is not negative the
+        # ray goes up, and the homography would fetch the floor behind the camera
+        horizon = r[:, 2] @ np.linalg.inv(self.k)
+        corners = np.array([[bx0, by0, 1], [bx1, by0, 1], [bx0, by1, 1], [bx1, by1, 1.0]])
+        if np.any(corners @ horizon >= 0):
+            rect = np.array([[-0.5, -0.5], [w - 0.5, -0.5], [w - 0.5, h - 0.5], [-0.5, h - 0.5]])
+            sky = _clip_halfplane(rect, horizon, 0.0)
+            if len(sky) >= 3:
+                fill_convex(frame, sky, self.outside, exact=False)
         return frame
+
+    def _warp_floor(self, frame: np.ndarray, to_tex: np.ndarray, box: tuple[int, int, int, int]) -> None:
+        """The floor texture into ``box`` of the frame (the floor's own bounding box: the rest stays outside)."""
+        x0, y0, x1, y1 = box
+        m = to_tex @ np.array([[1, 0, x0], [0, 1, y0], [0, 0, 1.0]])
+        m /= np.abs(m).max()  # OpenCV 5.1 fetched border pixels inside the texture for some unnormalised maps
+        flags, border = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, cv2.BORDER_CONSTANT
+        if x0 == 0 and x1 == frame.shape[1]:
+            cv2.warpPerspective(self._floor, m, (x1 - x0, y1 - y0), dst=frame[y0:y1], flags=flags,
+                                borderMode=border, borderValue=self.outside)
+        else:
+            frame[y0:y1, x0:x1] = cv2.warpPerspective(self._floor, m, (x1 - x0, y1 - y0), flags=flags,
+                                                      borderMode=border, borderValue=self.outside)
 
     # -- things standing on the floor -------------------------------------------------------
 
@@ -500,8 +511,7 @@ class Renderer:
         big = cv2.resize(symbol, (cells * per_cell,) * 2, interpolation=cv2.INTER_NEAREST)
         grey = np.where(big > 127, _PAPER, _INK).astype(np.uint8)
         if card.kind == "color":
-            printed = np.empty(grey.shape + (3,), np.uint8)
-            printed[:] = color_bgr(card.color)
+            printed = _solid(grey.shape + (3,), color_bgr(card.color))
         else:
             printed = cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
         margin = int(round(card.margin * cells * per_cell))
@@ -573,12 +583,17 @@ def _clip_halfplane(poly: np.ndarray, line: np.ndarray, eps: float) -> np.ndarra
     return np.array(out).reshape(-1, 2)
 
 
+def _solid(shape: tuple[int, ...], color: BGR | int) -> np.ndarray:
+    """A uint8 image of one colour (numpy's broadcast of a 3-tuple over pixels is ~50x slower)."""
+    img = np.empty(shape, np.uint8)
+    cv2.rectangle(img, (0, 0), (shape[1], shape[0]), color, -1)
+    return img
+
+
 def _blend(roi: np.ndarray, src: np.ndarray, cover: np.ndarray) -> None:
-    """roi = src where ``cover`` is 1 (or a uint8 mask 255), roi where 0, linear between (in place)."""
-    a = cover.astype(np.float32) * np.float32(1 / 255) if cover.dtype == np.uint8 else cover.astype(np.float32)
-    if roi.ndim == 3:
-        a = a[:, :, None]
-    roi[:] = (roi + (src.astype(np.float32) - roi) * a + 0.5).astype(np.uint8)
+    """roi = src (uint8, roi's shape) where ``cover`` is 1 (or a uint8 mask 255), roi where 0, linear between."""
+    a = cover * np.float32(1 / 255) if cover.dtype == np.uint8 else cover.astype(np.float32, copy=False)
+    roi[:] = cv2.blendLinear(src, np.ascontiguousarray(roi), a, 1 - a)
 
 
 def _draw_ball(frame: np.ndarray, box: tuple[int, int, int, int], e: tuple[float, float, float, float, float],
@@ -588,8 +603,8 @@ def _draw_ball(frame: np.ndarray, box: tuple[int, int, int, int], e: tuple[float
     cover, (nx, ny) = _ellipse_cover(box, e)
     nz = np.sqrt(np.maximum(0.0, 1.0 - nx * nx - ny * ny))
     lit = np.maximum(0.0, nx * _BALL_LIGHT[0] + ny * _BALL_LIGHT[1] + nz * _BALL_LIGHT[2])
-    shaded = color * (0.7 + 0.4 * lit)[:, :, None]
-    _blend(frame[y0:y1, x0:x1], shaded, cover)
+    shade = (0.7 + 0.4 * lit).astype(np.float32)
+    _blend(frame[y0:y1, x0:x1], cv2.merge([cv2.convertScaleAbs(shade, alpha=float(c)) for c in color]), cover)
 
 
 def _ellipse_cover(box: tuple[int, int, int, int],
@@ -616,7 +631,7 @@ def fill_ellipse(img: np.ndarray, e: tuple[float, float, float, float, float], c
     if box is not None:
         x0, y0, x1, y1 = box
         cover, _ = _ellipse_cover(box, e)
-        _blend(img[y0:y1, x0:x1], np.full(img[y0:y1, x0:x1].shape, color, np.float32), cover)
+        _blend(img[y0:y1, x0:x1], _solid(img[y0:y1, x0:x1].shape, color), cover)
 
 
 _BAND = 1.5  # pixels each side of an edge whose value comes from coverage (fillPoly overreaches by up to 1)
