@@ -28,6 +28,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     lst.add_argument("--json", action="store_true")
     lst.add_argument("--metrics", action="store_true", help="list the metrics criteria may use")
     lst.set_defaults(func=_list)
+    tune = cmds.add_parser("tune", help="relay auto-tune of the heading PID on the simulated robot",
+                           description="Relay experiment (Astrom-Hagglund) on the heading loop through the real "
+                           "link and firmware backend, gains by a Ziegler-Nichols rule, then a heading step with the "
+                           "new and the configured pid.turn gains. Prints gains and step metrics as JSON.")
+    tune.add_argument("-c", "--config", default=None, help="a daemon config with camera.source world "
+                      "(default: the shipped examples/sim/tune.yaml)")
+    tune.add_argument("--backend", choices=("emulator", "simavr"), default="emulator")
+    tune.add_argument("--rule", choices=("pd", "tyreus_luyben", "no_overshoot", "some_overshoot", "classic"),
+                      default="pd", help="tuning rule from (Ku, Tu); heading needs no integral (default pd)")
+    tune.add_argument("--relay-rps", type=_positive, default=1.0, help="relay turn rate, rad/s")
+    tune.add_argument("--step-deg", type=_positive, default=90.0)
+    tune.add_argument("--seconds", type=_positive, default=8.0, help="relay duration (each step: half of it)")
+    tune.add_argument("--seed", type=_count, default=None)
+    tune.add_argument("--json", action="store_true", help="one line (default: indented)")
+    tune.set_defaults(func=_tune)
     plot = cmds.add_parser("plot", help="draw a truth log (rovi world run --log) over its world")
     plot.add_argument("world", help="the world file")
     plot.add_argument("log", help="the truth log (JSON lines)")
@@ -47,6 +62,32 @@ def _seconds(text: str) -> float:
     if not 0 < value <= 3600:  # also refuses nan
         raise argparse.ArgumentTypeError("must be in (0, 3600]")
     return value
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not 0 < value <= 3600:  # also refuses nan
+        raise argparse.ArgumentTypeError("must be in (0, 3600]")
+    return value
+
+
+def _tune(args: argparse.Namespace) -> int:
+    from rovi.config import load_config
+    from rovi.errors import ConfigError
+    from rovi.resources import data_path
+    from rovi.service import logs
+    from rovi.world.tune import tune
+
+    config = load_config(args.config or data_path("examples", "sim/tune.yaml"))
+    if config.camera.source != "world" or config.world is None:
+        raise ConfigError(f"{config.source}:1: camera.source: tuning needs a world config (source: world)")
+    config.link.port = args.backend
+    if args.seed is not None:
+        config.world.seed = args.seed
+    logs.setup("WARNING", "stderr")
+    result = tune(config, args.rule, args.relay_rps, 0.01, args.step_deg, args.seconds)
+    print(json.dumps(result, indent=None if args.json else 2))
+    return 0
 
 
 def _run(args: argparse.Namespace) -> int:
