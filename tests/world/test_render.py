@@ -383,3 +383,20 @@ def test_the_floor_texture_is_rebuilt_only_when_the_floor_changes():
     after = renderer.render(pose, timeline.snapshot(1.0))
     assert renderer._floor is not texture
     assert LineDetector().detect(before)[0].lost and not LineDetector().detect(after)[0].lost
+
+
+def test_a_grey_floor_takes_the_one_channel_warp_and_looks_the_same():
+    world = _busy_world()
+    cam = intrinsics(W, H, CameraMount())
+    renderer = Renderer(world, cam, NO_EFFECTS)
+    pose, snap = camera_pose(0.1, 0.0, 0.2, CameraMount()), Timeline(world).snapshot(0)
+    grey = renderer.render(pose, snap)
+    assert renderer._floor.ndim == 2
+    renderer._floor = cv2.cvtColor(renderer._floor, cv2.COLOR_GRAY2BGR)
+    assert np.abs(renderer.render(pose, snap).astype(int) - grey).max() <= 1
+
+
+def test_coloured_tape_keeps_its_colour():
+    tape = Tape(points=[[0.2, -0.5], [0.2, 0.5]], width=0.04, color="blue")
+    frame = render(plain(tape=[tape]))[0]
+    assert [b.color for b in _blobs(frame)] == ["blue"]

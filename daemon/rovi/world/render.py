@@ -244,6 +244,9 @@ class Renderer:
         if f.gradient:
             light = 1 + f.gradient * np.linspace(-0.5, 0.5, nx, dtype=np.float32)
             tex = np.clip(tex * light[None, :, None], 0, 255).astype(np.uint8)
+        b, g, r = cv2.split(tex)
+        if len(set(self.outside)) == 1 and np.array_equal(b, g) and np.array_equal(g, r):
+            return b
         return tex
 
     def _draw_tape(self, tex: np.ndarray, points: list[tuple[float, float]], width: float, color: BGR) -> None:
@@ -291,7 +294,16 @@ class Renderer:
         m = to_tex @ np.array([[1, 0, x0], [0, 1, y0], [0, 0, 1.0]])
         m /= np.abs(m).max()  # OpenCV 5.1 fetched border pixels inside the texture for some unnormalised maps
         flags, border = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, cv2.BORDER_CONSTANT
-        if x0 == 0 and x1 == frame.shape[1]:
+        full = x0 == 0 and x1 == frame.shape[1]
+        if self._floor.ndim == 2:
+            # a grey floor warps one channel instead of three: the warp is the renderer's largest cost
+            grey = cv2.warpPerspective(self._floor, m, (x1 - x0, y1 - y0), flags=flags, borderMode=border,
+                                       borderValue=self.outside[0])
+            if full:
+                cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR, dst=frame[y0:y1])
+            else:
+                frame[y0:y1, x0:x1] = cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
+        elif full:
             cv2.warpPerspective(self._floor, m, (x1 - x0, y1 - y0), dst=frame[y0:y1], flags=flags,
                                 borderMode=border, borderValue=self.outside)
         else:
