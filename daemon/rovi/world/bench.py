@@ -4,6 +4,12 @@ The world is embedded (a 4 m floor with speckle and a gradient, tape, three ball
 tag card, four walls, two boxes and a traffic light) so the figure does not depend on which
 example worlds exist. The robot drives a circle through it, so the view, and what is in it,
 changes every frame; the floor texture is built once before timing, as in a run.
+
+Its blue tape makes the floor a colour texture; ``grey_floor_*`` is the same world with that
+tape black, the usual line-following floor, which takes the renderer's one-channel warp. On a
+shared machine absolute times vary several-fold from run to run, so ``warp_ms_p50`` times a
+bare peer right after each frame (one 640x480 BGR ``warpPerspective``, the floor alone) and
+``render_per_warp`` is the ratio to compare across machines.
 """
 
 from __future__ import annotations
@@ -48,13 +54,23 @@ def bench_world() -> WorldFile:
     )
 
 
-def render_times(frames: int, effects: ImageEffects | None = None, seed: int = 0) -> np.ndarray:
+def render_times(frames: int, effects: ImageEffects | None = None, seed: int = 0,
+                 world: WorldFile | None = None) -> np.ndarray:
     """Seconds per rendered frame, robot driving a 0.8 m circle at 0.3 m/s."""
-    world = bench_world()
+    return _timed(frames, effects, seed, world)[0]
+
+
+def _timed(frames: int, effects: ImageEffects | None = None, seed: int = 0, world: WorldFile | None = None,
+           peer: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(render seconds, peer warp seconds) per frame; the peer runs right after each render, so both
+    see the same machine load."""
+    world = world or bench_world()
     mount = CameraMount()
     renderer = Renderer(world, intrinsics(*SIZE, mount), effects or ImageEffects(), seed)
     timeline = Timeline(world)
-    times = np.empty(frames)
+    texture = cv2.GaussianBlur(np.random.default_rng(0).integers(0, 255, (800, 800, 3), dtype=np.uint8), (0, 0), 2)
+    out = np.empty((SIZE[1], SIZE[0], 3), np.uint8)
+    times, warps = np.empty(frames), np.empty(frames)
     for i in range(-10, frames):  # the first frames build the floor texture and card bitmaps
         t = max(i, 0) / FPS
         angle = 0.3 * t / 0.8
@@ -63,9 +79,21 @@ def render_times(frames: int, effects: ImageEffects | None = None, seed: int = 0
         snap = timeline.snapshot(t)
         start = time.perf_counter()
         renderer.render(pose, snap)
+        end = time.perf_counter()
+        if peer:
+            m = np.array([[math.cos(angle), -math.sin(angle), 400.0], [math.sin(angle), math.cos(angle), 300.0],
+                          [0.0, 0.002, 1.0]])
+            cv2.warpPerspective(texture, m, SIZE, dst=out, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
         if i >= 0:
-            times[i] = time.perf_counter() - start
-    return times
+            times[i], warps[i] = end - start, time.perf_counter() - end
+    return times, warps
+
+
+def grey_world() -> WorldFile:
+    world = bench_world()
+    for tape in world.tape:
+        tape.color = "black"
+    return world
 
 
 def physics_steps_per_s(steps: int = 2000) -> float:
@@ -96,7 +124,9 @@ def physics_steps_per_s(steps: int = 2000) -> float:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     frames = args.frames or 300
     loop_hz = physics_steps_per_s()
-    times = render_times(frames) * 1000
+    times, warps = _timed(frames, peer=True)
+    times, warp = times * 1000, float(np.percentile(warps, 50)) * 1000
+    grey = render_times(frames, world=grey_world()) * 1000
     period = 1000 / FPS
     p50, p99 = float(np.percentile(times, 50)), float(np.percentile(times, 99))
     return {
@@ -107,5 +137,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "render_ms_p99": round(p99, 3),
         "frame_period_ms": round(period, 3),
         "render_share_p99": round(p99 / period, 4),
+        "grey_floor_render_ms_p50": round(float(np.percentile(grey, 50)), 3),
+        "grey_floor_render_ms_p99": round(float(np.percentile(grey, 99)), 3),
+        "warp_ms_p50": round(warp, 3),
+        "render_per_warp": round(p50 / warp, 2),
         "loop_hz": round(loop_hz, 1),  # physics steps/s possible; a run paces them at world.physics_hz
     }

@@ -187,6 +187,7 @@ class Renderer:
         self._size = (cam.width, cam.height)
         self._blank = _solid((cam.height, cam.width, 3), self.outside)
         self._floor: np.ndarray | None = None
+        self._bare_floor: np.ndarray | None = None
         self._floor_version: int | None = None
         f = world.floor
         s = f.mm_per_px / 1000
@@ -230,39 +231,64 @@ class Renderer:
         return (np.asarray(xy, dtype=np.float64) - a[:2, 2]) / a[0, 0]
 
     def _build_floor(self, snap: Snapshot) -> np.ndarray:
+        """The floor's texture: BGR, or one grey channel when everything on it is grey.
+
+        Built channel by channel: numpy broadcasting a colour over pixels is many times slower.
+        """
         f = self.world.floor
         s = f.mm_per_px / 1000
         nx, ny = max(1, math.ceil(f.size[0] / s)), max(1, math.ceil(f.size[1] / s))
-        base = np.array(color_bgr(f.color), dtype=np.float32)
-        if f.texture > 0:
-            speckle = np.random.default_rng([self.seed, 1]).standard_normal((ny, nx, 1), dtype=np.float32)
-            tex = np.clip(base + speckle * f.texture, 0, 255).astype(np.uint8)
-        else:
-            tex = _solid((ny, nx, 3), tuple(int(c) for c in base))
+        if self._bare_floor is None:  # colour and speckle never change: drawn once, copied on each rebuild
+            base = color_bgr(f.color)
+            if f.texture > 0:
+                speckle = np.random.default_rng([self.seed, 1]).standard_normal((ny, nx), dtype=np.float32) * f.texture
+                self._bare_floor = cv2.merge([np.clip(speckle + np.float32(c), 0, 255).astype(np.uint8) for c in base])
+            else:
+                self._bare_floor = _solid((ny, nx, 3), base)
+        tex = self._bare_floor.copy()
         for tape in snap.tape:
             self._draw_tape(tex, tape.polyline(), tape.width / s, color_bgr(tape.color))
+        channels = cv2.split(tex)
         if f.gradient:
             light = 1 + f.gradient * np.linspace(-0.5, 0.5, nx, dtype=np.float32)
-            tex = np.clip(tex * light[None, :, None], 0, 255).astype(np.uint8)
-        b, g, r = cv2.split(tex)
+            channels = [np.clip(c * light, 0, 255).astype(np.uint8) for c in channels]
+        b, g, r = channels
         if len(set(self.outside)) == 1 and np.array_equal(b, g) and np.array_equal(g, r):
             return b
-        return tex
+        return cv2.merge(channels)
 
     def _draw_tape(self, tex: np.ndarray, points: list[tuple[float, float]], width: float, color: BGR) -> None:
+        """Tape ``width`` texels wide along ``points`` (world), by its coverage of a supersampled mask.
+
+        A mask of the tape's bounding box at up to 4x, filled segment by segment in C, then
+        area-averaged: an arc of hundreds of segments costs milliseconds, so a tape shown by an
+        event does not stall the frame it appears in.
+        """
         pts = self._world_to_tex(np.array(points))
         half = width / 2
-        for a, b in zip(pts, pts[1:]):
+        h, w = tex.shape[:2]
+        x0, y0 = (max(0, int(v)) for v in np.floor(pts.min(axis=0) - half - 2))
+        x1, y1 = min(w, int(np.ceil(pts[:, 0].max() + half + 3))), min(h, int(np.ceil(pts[:, 1].max() + half + 3)))
+        if x0 >= x1 or y0 >= y1:
+            return
+        ss = int(max(1, min(4, math.sqrt(16e6 / ((x1 - x0) * (y1 - y0))))))
+        mask = np.zeros(((y1 - y0) * ss, (x1 - x0) * ss), np.uint8)
+        # texel c covers mask pixels ss*c .. ss*c + ss - 1, centred on ss*c + (ss - 1) / 2
+        q = (pts - (x0, y0)) * ss + (ss - 1) / 2
+        r = half * ss - 0.45  # LINE_8 fills grow a shape by about 0.45 px each side
+        for a, b in zip(q, q[1:]):
             d = b - a
             length = float(np.hypot(*d))
-            if length == 0:
-                continue
-            n = np.array([-d[1], d[0]]) / length * half
-            fill_convex(tex, np.array([a + n, b + n, b - n, a - n]), color)
-        closed = len(pts) > 2 and np.allclose(pts[0], pts[-1])
-        # round joins, so bends have no notches (and the seams between segments are covered)
-        for p in pts if closed else pts[1:-1]:
-            fill_ellipse(tex, (float(p[0]), float(p[1]), half, half, 0.0), color)
+            if length > 0:
+                n = np.array([-d[1], d[0]]) / length * r
+                cv2.fillConvexPoly(mask, _fixed(np.array([a + n, b + n, b - n, a - n])), 255, cv2.LINE_8, _SHIFT)
+        closed = len(q) > 2 and np.allclose(q[0], q[-1])
+        for p in q if closed else q[1:-1]:  # round joins, so bends have no notches
+            cv2.circle(mask, (int(round(p[0] * _ONE)), int(round(p[1] * _ONE))), int(round(r * _ONE)), 255, -1,
+                       cv2.LINE_8, _SHIFT)
+        cover = cv2.resize(mask, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA) if ss > 1 else mask
+        roi = tex[y0:y1, x0:x1]
+        _blend(roi, _solid(roi.shape, color), cover)
 
     def _draw_floor(self, pose: CameraPose) -> np.ndarray:
         w, h = self._size
@@ -661,10 +687,14 @@ def fill_convex(img: np.ndarray, uv: np.ndarray, color: BGR | int, exact: bool =
     """
     h, w = img.shape[:2]
     m = 4  # clip to just outside the image: sane coordinates, and the new edges' bands fall outside it
-    for line in ((1, 0, m), (-1, 0, w - 1 + m), (0, 1, m), (0, -1, h - 1 + m)):
-        uv = _clip_halfplane(uv, np.array(line, dtype=np.float64), 0.0)
-        if len(uv) < 3:
-            return
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    if hi[0] < 0 or hi[1] < 0 or lo[0] > w - 1 or lo[1] > h - 1:
+        return
+    if lo[0] < -m or lo[1] < -m or hi[0] > w - 1 + m or hi[1] > h - 1 + m:
+        for line in ((1, 0, m), (-1, 0, w - 1 + m), (0, 1, m), (0, -1, h - 1 + m)):
+            uv = _clip_halfplane(uv, np.array(line, dtype=np.float64), 0.0)
+            if len(uv) < 3:
+                return
     if not exact:
         cv2.fillPoly(img, [_fixed(uv)], color, cv2.LINE_AA, _SHIFT)
         return
