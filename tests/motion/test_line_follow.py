@@ -64,13 +64,6 @@ def test_slows_in_curves_in_proportion_to_the_deflection():
     assert vx(half) == pytest.approx(0.15, abs=1e-6)
 
 
-def test_mecanum_slides_toward_the_line_only_when_asked():
-    assert make("mecanum").propose(seen(0.0, line(40.0))).vy == 0.0
-    slide = make("mecanum", strafe_gain=0.2).propose(seen(0.0, line(40.0)))
-    assert slide.vy == pytest.approx(-0.2 * 40 / 160)
-    assert make("diff", strafe_gain=0.2).propose(seen(0.0, line(40.0))).vy == 0.0
-
-
 def test_lost_line_coasts_then_searches_toward_the_last_side_then_stops_and_recovers():
     b = make(coast_s=0.15, search_s=1.0, search_omega=1.2)
     for i in range(5):
@@ -163,8 +156,8 @@ def test_config_checks_the_hysteresis_and_needs_the_line_detector():
 
 # --------------------------------------------------------------- closed loop on a circle of tape
 
-LOOKAHEAD_M = 0.12  # ground distance ahead of the robot's centre that the weighted strips see
-PX_PER_M = 1000.0  # image scale there: half the 320 px width is 16 cm of floor
+LOOKAHEAD_M = 0.128  # ground distance ahead of the robot's centre that the weighted strips see ...
+PX_PER_M = 2060.0  # ... and the image scale there (px per m at 320x240): the world's camera 0.12 m up, 40 deg down
 DT = 1 / 30
 
 
@@ -221,11 +214,6 @@ def test_closed_loop_pulls_in_from_a_start_off_the_line(kind):
     assert lost == 0 and errors[0] > 0.03
     settled = errors[int(3.0 / DT):]
     assert max(settled) <= 0.005
-
-
-def test_closed_loop_mecanum_with_sideways_correction():
-    errors, travelled, lost = drive_loop("mecanum", radius=0.3, speed=0.2, strafe_gain=0.1)
-    assert travelled >= 2 * math.pi and lost == 0 and p95(errors) <= 0.02
 
 
 def test_closed_loop_ackermann_on_a_wider_loop():

@@ -1,8 +1,9 @@
 """Follow a line: the line detector's weighted-strip deflection -> heading PID, slower in curves.
 
 Positive deflection means the line is left of centre, so it turns left (positive omega). Diff,
-mecanum and Ackermann all take the same omega (the kinematics turn it into a steering angle);
-on mecanum ``strafe_gain`` may also slide toward the line. A lost line is first coasted over
+mecanum and Ackermann all take the same omega (the kinematics turn it into a steering angle).
+Mecanum does not slide toward the line: the strips see the line ahead of the robot, where an
+offset mixes heading and lateral error, and sliding on it made curves worse. A lost line is first coasted over
 (``coast_s``: a dropped frame is not a lost line), then searched for by turning toward the side
 it was last seen on for ``search_s``, then the robot stops until the line is back.
 
@@ -37,10 +38,8 @@ class LineFollow(Behaviour):
     class Params:
         priority: int = opt(TRACKING, lo=0, hi=1000)
         speed_mps: float = opt(0.2, lo=0.0, hi=5.0, doc="forward speed on a straight line")
-        heading: PidGains = opt(factory=lambda: PidGains(kp=3.0, ki=0.0, kd=0.05, i_limit=0.5),
+        heading: PidGains = opt(factory=lambda: PidGains(kp=1.0, ki=0.0, kd=0.05, i_limit=0.5),
                                 doc="deflection (rad) -> omega (rad/s)")
-        strafe_gain: float = opt(0.0, lo=0.0, hi=5.0,
-                                 doc="mecanum: m/s sideways per unit of offset (offset_px over half the width); 0 = off")
         curve_deg: float = opt(30.0, lo=1.0, hi=90.0, doc="|deflection| at which the speed is down to curve_min")
         curve_min: float = opt(0.5, lo=0.0, hi=1.0, doc="share of speed_mps kept in the sharpest curves")
         min_confidence: float = opt(0.0, lo=0.0, hi=1.0, doc="share of strip weight that must see the line")
@@ -114,10 +113,7 @@ class LineFollow(Behaviour):
         omega = self.pid.update(math.radians(line.deflection_deg), dt)
         bend = min(1.0, abs(line.deflection_deg) / prm.curve_deg)
         vx = prm.speed_mps * (1.0 - (1.0 - prm.curve_min) * bend)
-        vy = 0.0
-        if prm.strafe_gain and self.env.robot.kinematics == "mecanum" and p.frame_size:
-            vy = -prm.strafe_gain * line.offset_px / (p.frame_size[0] / 2)  # line right of centre: slide right
-        return vx, vy, omega
+        return vx, 0.0, omega
 
     def propose(self, p: Perception) -> Proposal | None:
         if self._obstacle(p):
