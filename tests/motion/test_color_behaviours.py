@@ -11,7 +11,7 @@ from rovi.motion.behaviours.color_warning import BeepParams, ColorWarning
 from rovi.vision.color import ColorBlob, ColorVote
 
 ENV = Env(RobotConfig(), PidConfig())
-LEDS_OFF = ((0, 0, 0, 0), (1, 0, 0, 0))
+LEDS_OFF = ((0, 0, 0, 0),)
 
 
 def blob(color: str, area: float = 3000.0, x: float = 160.0, y: float = 120.0) -> ColorBlob:
@@ -47,7 +47,7 @@ def test_warning_beeps_once_per_appearance_with_the_kit_beep_and_lights_the_leds
     assert beeps(out) == [0.5, 3.0]
     first = dict(out)[0.5]
     assert first.beep == Beep(1900, 200, 10, 1)
-    assert first.rgb == ((0, 255, 0, 0), (1, 255, 0, 0))
+    assert first.rgb == ((0, 255, 0, 0),)
     assert all(p.rgb == first.rgb for t, p in out if 0.5 <= t < 2.0)
     off = [p for t, p in out if 2.0 <= t < 3.0 and p is not None]
     assert off[-1].rgb == LEDS_OFF and dict(out)[2.8] is None  # one "off", then nothing to say
@@ -63,7 +63,7 @@ def test_warning_a_second_colour_beeps_and_takes_the_leds():
     b = ColorWarning(ColorWarning.Params(), ENV)
     out = run(b, [(0.0, [blob("red")]), (1.0, [blob("red", 2500), blob("blue", 4000)])])
     assert beeps(out) == [0.0, 1.0]
-    assert dict(out)[1.0].rgb == ((0, 0, 0, 255), (1, 0, 0, 255))
+    assert dict(out)[1.0].rgb == ((0, 0, 0, 255),)
 
 
 def test_warning_ignores_small_blobs_scaled_to_the_frame_and_unlisted_colours():
@@ -110,17 +110,17 @@ def servo_moves(proposals):
 def test_red_nods_servo_1_stepped_every_0_3_s_with_one_beep_and_red_leds():
     b = ColorReaction(ColorReaction.Params(confirm_s=0.0), ENV)
     out = run(b, [(0.0, []), (0.5, [blob("red")])], dt=0.05, until=2.0)
-    assert servo_moves(out) == [(0.5, ((1, 1800, 300),)), (0.8, ((1, 1200, 300),)), (1.1, ((1, 1500, 300),))]
+    assert servo_moves(out) == [(0.5, ((1, 1800, 150),)), (0.8, ((1, 1200, 150),)), (1.1, ((1, 1500, 150),))]
     assert beeps(out) == [0.5]
     assert dict(out)[0.5].beep == Beep(1900, 200, 10, 1)
-    assert dict(out)[2.0].rgb == ((0, 255, 0, 0), (1, 255, 0, 0)) and dict(out)[2.0].servos == ()
+    assert dict(out)[2.0].rgb == ((0, 255, 0, 0),) and dict(out)[2.0].servos == ()
 
 
 @pytest.mark.parametrize("color", ["green", "blue"])
 def test_green_and_blue_shake_servo_2(color):
     b = ColorReaction(ColorReaction.Params(confirm_s=0.0), ENV)
     out = run(b, [(0.0, [blob(color)])], until=1.5)
-    assert [m for _, m in servo_moves(out)] == [((2, 1200, 300),), ((2, 1800, 300),), ((2, 1500, 300),)]
+    assert [m for _, m in servo_moves(out)] == [((2, 1200, 150),), ((2, 1800, 150),), ((2, 1500, 150),)]
 
 
 def test_reaction_only_on_a_change_of_the_dominant_colour():
@@ -139,8 +139,8 @@ def test_a_change_during_a_gesture_waits_for_it_to_finish():
     b = ColorReaction(ColorReaction.Params(confirm_s=0.0), ENV)
     out = run(b, [(0.0, [blob("red")]), (0.4, [blob("blue")])], until=2.5)
     moves = servo_moves(out)
-    assert [m for _, m in moves] == [((1, 1800, 300),), ((1, 1200, 300),), ((1, 1500, 300),),
-                                     ((2, 1200, 300),), ((2, 1800, 300),), ((2, 1500, 300),)]
+    assert [m for _, m in moves] == [((1, 1800, 150),), ((1, 1200, 150),), ((1, 1500, 150),),
+                                     ((2, 1200, 150),), ((2, 1800, 150),), ((2, 1500, 150),)]
     assert moves[3][0] == pytest.approx(0.9)
     assert beeps(out) == [0.0, 0.9]
 
@@ -167,3 +167,9 @@ def test_reaction_config_rejects_a_colour_both_nodding_and_shaking():
 
 def test_beep_repeat_zero_means_silent():
     assert BeepParams(repeat=0).beep() is None
+
+
+def test_what_a_nodding_camera_sees_during_the_gesture_does_not_count():
+    b = ColorReaction(ColorReaction.Params(confirm_s=0.0, gone_s=0.5), ENV)
+    out = run(b, [(0.0, [blob("red")]), (0.1, []), (0.85, [blob("red")])], until=3.0)  # nodded out of view
+    assert beeps(out) == [0.0] and len(servo_moves(out)) == 3

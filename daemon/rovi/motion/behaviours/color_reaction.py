@@ -3,8 +3,9 @@
 The dominant colour is the largest blob of at least ``min_area`` (px^2 at 320x240, scaled to the frame).
 A new colour must stay dominant for ``confirm_s`` and "none" only counts after ``gone_s``, so one odd
 frame neither starts a gesture nor ends one. The gesture's servo pulses are stepped over time here,
-one ``Proposal.servos`` move per step, because the actuator sends servos only when they change; a change
-that arrives during a gesture waits for it to finish.
+one ``Proposal.servos`` move per step, because the actuator sends servos only when they change.
+What the camera sees during a gesture is ignored (on a pan-tilt the colour leaves the view as the
+head nods, which must not count as a change), so a change shows after the gesture.
 """
 
 from __future__ import annotations
@@ -34,9 +35,11 @@ class ColorReaction(Behaviour):
         shake_colors: list[str] = opt(factory=lambda: ["green", "blue"], doc="colours answered with a shake")
         shake_servo: int = opt(2, lo=0, hi=7, doc="the pan servo")
         shake_pulses_us: list[int] = opt(factory=lambda: [1200, 1800, 1500], lo=500, hi=2500)
-        step_s: float = opt(0.3, lo=0.02, hi=10.0, doc="time per pulse of a gesture (also each move's duration)")
+        step_s: float = opt(0.3, lo=0.02, hi=10.0, doc="time per pulse of a gesture")
+        move_ms: int = opt(150, lo=0, hi=10000,
+                           doc="each move's duration on the MCU; shorter than step_s so every pulse is reached and held")
         beep: BeepParams = opt(factory=BeepParams)
-        leds: list[int] = opt(factory=lambda: [0, 1], lo=0, hi=7)
+        leds: list[int] = opt(factory=lambda: [0], lo=0, hi=7, doc="RGB pixel indices to light")
         rgb: dict[str, list[int]] = opt(factory=dict, lo=0, hi=255, doc="colour name -> [r, g, b] (default table)")
         off_when_none: bool = opt(True, doc="LEDs off when no colour is dominant")
 
@@ -88,12 +91,14 @@ class ColorReaction(Behaviour):
         while self._gesture and self._gesture[0][0] <= t:
             _, servo, us = self._gesture.pop(0)
             self._step = (servo, us) if servo >= 0 else None
+            if not self._gesture:  # the camera is still again: start looking afresh
+                self._last_dominant_t, self._candidate = t, None
 
     def propose(self, p: Perception) -> Proposal | None:
-        if p.vision_ok:
-            self._confirm(p)
         prm = self.params
         self._advance(p.t)
+        if p.vision_ok and not self._gesture:
+            self._confirm(p)  # a camera on the pan-tilt sees nothing steady while it nods
         beep = None
         if not self._gesture and self._wanted != self.dominant:
             self.dominant = self._wanted
@@ -110,6 +115,6 @@ class ColorReaction(Behaviour):
         if self._step is None and beep is None and self.dominant == "none":
             return None
         rgb = rgb_for(self.dominant, prm.leds, prm.rgb) if self.dominant != "none" else ()
-        servos = ((self._step[0], self._step[1], int(prm.step_s * 1000)),) if self._step else ()
+        servos = ((self._step[0], self._step[1], prm.move_ms),) if self._step else ()
         return Proposal(self.name, self.priority, reason=self.dominant + (" gesture" if servos else ""),
                         beep=beep, rgb=rgb, servos=servos)

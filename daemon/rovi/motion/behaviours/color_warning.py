@@ -82,7 +82,8 @@ class ColorWarning(Behaviour):
         gone_s: float = opt(0.5, lo=0.0, hi=60.0,
                             doc="a colour unseen this long has gone (shorter gaps are flicker, not a new appearance)")
         beep: BeepParams = opt(factory=BeepParams)
-        leds: list[int] = opt(factory=lambda: [0, 1], lo=0, hi=7, doc="RGB pixel indices to light")
+        leds: list[int] = opt(factory=lambda: [0], lo=0, hi=7,
+                              doc="RGB pixel indices to light (the board has as many as IDENTIFY says; one on rovi's)")
         rgb: dict[str, list[int]] = opt(factory=dict, lo=0, hi=255,
                                         doc="colour name -> [r, g, b]; names not given use the built-in table")
         off_when_gone: bool = opt(True, doc="LEDs off once every colour has gone")
