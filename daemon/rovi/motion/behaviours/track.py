@@ -98,7 +98,8 @@ class Track(Behaviour):
         pan_steer_gain: float = opt(2.0, lo=0.0, hi=50.0, doc="both: omega (rad/s) per radian of pan")
         target_radius: float = opt(0.1, lo=0.005, hi=1.0,
                                    doc="chassis, both: blob radius to hold, as a share of the frame width")
-        distance_pid: PidGains = opt(factory=lambda: PidGains(kp=0.8, ki=0.3, kd=0.0, i_limit=0.5, deadband=0.05),
+        distance_pid: PidGains = opt(factory=lambda: PidGains(kp=1.5, ki=0.5, kd=0.3, i_limit=0.3, out_limit=0.3,
+                                                           deadband=0.05, d_filter_s=0.1),
                                      doc="relative distance error (target_radius / radius - 1) -> forward m/s; "
                                          "its deadband is the error treated as held")
         max_speed_mps: float = opt(0.3, lo=0.0, hi=5.0, doc="chassis speed limit while following")
