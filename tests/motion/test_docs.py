@@ -26,8 +26,8 @@ def default_text(f) -> str:
         return "null"
     if isinstance(value, bool):
         return str(value).lower()
-    if isinstance(value, (int, float)):
-        return str(value)
+    if isinstance(value, (int, float, list)):
+        return str(value).replace("'", "")
     return ""
 
 
