@@ -400,3 +400,14 @@ def test_coloured_tape_keeps_its_colour():
     tape = Tape(points=[[0.2, -0.5], [0.2, 0.5]], width=0.04, color="blue")
     frame = render(plain(tape=[tape]))[0]
     assert [b.color for b in _blobs(frame)] == ["blue"]
+
+
+@pytest.mark.parametrize("mm_per_px", [1.0, 2.5, 5.0])
+def test_tape_is_as_wide_as_its_width(mm_per_px):
+    tape = Tape(points=[[0.3, -1.0], [0.3, 1.0]], width=0.03, color="black")
+    frame, pose, cam, _ = render(plain(floor=Floor(color="white", mm_per_px=mm_per_px), tape=[tape]))
+    column = frame[:, 320, 1].astype(float)
+    white, black = float(color_bgr("white")[1]), float(color_bgr("black")[1])
+    measured = np.sum((white - column) / (white - black))  # rows of tape, partial rows counted by coverage
+    (_, near), (_, far) = project(np.array([[0.285, 0.0, 0.0], [0.315, 0.0, 0.0]]), pose, cam)[0]
+    assert measured == pytest.approx(near - far, abs=0.5)
