@@ -17,6 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--backend", choices=("emulator", "simavr"), default="emulator",
                      help="the firmware: the Python emulator or the real ELF in simavr")
     run.add_argument("--seed", type=_count, default=None, help="world seed (noise, slip)")
+    run.add_argument("--seeds", type=_count, default=None, metavar="N",
+                     help="run seeds 0..N-1 one after another and report each and the worst value per criterion")
     run.add_argument("--duration", type=_seconds, default=None, help="override the scenario's world seconds")
     run.add_argument("--json", action="store_true", help="print the result as one JSON object")
     run.add_argument("--plot", metavar="PNG", help="write the top-down picture of the run")
@@ -97,6 +99,8 @@ def _run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     logs.setup("INFO" if args.verbose else "WARNING", "stderr")
+    if args.seeds:
+        return _sweep(scenario, args)
     result = run_scenario(scenario, args.backend, args.seed, args.plot, args.video, args.log, args.duration, signals=True)
     if args.json:
         print(json.dumps(result.to_json()), flush=True)
@@ -113,6 +117,26 @@ def _run(args: argparse.Namespace) -> int:
         if result.plot:
             print(f"  plot: {result.plot}")
     return 0 if result.passed else 1
+
+
+def _sweep(scenario, args: argparse.Namespace) -> int:
+    """Every seed in turn; the worst value of each criterion is the one nearest (or past) its bound."""
+    from rovi.world.runner import run_scenario
+
+    results = [run_scenario(scenario, args.backend, seed, duration_s=args.duration, signals=True).to_json()
+               for seed in range(args.seeds)]
+    worst = {}
+    for i, c in enumerate(results[0]["criteria"]):
+        values = [r["criteria"][i]["value"] for r in results]
+        known = [v for v in values if v is not None]
+        pick = None if len(known) < len(values) else (max(known) if "max" in c else min(known))
+        worst[c["criterion"]] = {"worst": pick, **{k: c[k] for k in ("min", "max") if k in c},
+                                 "values": values}
+    summary = {"scenario": scenario.name, "backend": args.backend, "seeds": args.seeds,
+               "passed": sum(r["passed"] for r in results), "worst": worst,
+               "runs": [{k: r[k] for k in ("seed", "passed", "figures")} for r in results]}
+    print(json.dumps(summary) if args.json else json.dumps(summary, indent=2))
+    return 0 if summary["passed"] == args.seeds else 1
 
 
 def _list(args: argparse.Namespace) -> int:
