@@ -81,9 +81,10 @@ def test_lost_line_coasts_then_searches_toward_the_last_side_then_stops_and_reco
 
 
 def test_search_turns_left_when_the_line_left_on_the_left():
-    b = make(coast_s=0.0)
-    b.propose(seen(0.0, line(-50.0)))
-    assert b.propose(seen(0.1, line(None))).omega > 0
+    b = make(coast_s=0.1, search_s=1.0)
+    b.propose(seen(0.0, line(-50.0)))  # last seen at t = 0: the clock's zero is a time like any other
+    assert b.propose(seen(0.2, line(None))).omega > 0
+    assert b.propose(seen(1.2, line(None))).stop
 
 
 def test_ackermann_searches_while_creeping_forward():

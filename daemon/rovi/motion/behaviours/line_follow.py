@@ -3,9 +3,10 @@
 Positive deflection means the line is left of centre, so it turns left (positive omega). Diff,
 mecanum and Ackermann all take the same omega (the kinematics turn it into a steering angle).
 Mecanum does not slide toward the line: the strips see the line ahead of the robot, where an
-offset mixes heading and lateral error, and sliding on it made curves worse. A lost line is first coasted over
-(``coast_s``: a dropped frame is not a lost line), then searched for by turning toward the side
-it was last seen on for ``search_s``, then the robot stops until the line is back.
+offset mixes heading and lateral error, and sliding on it made curves worse. A lost line is
+first coasted over (``coast_s``: a dropped frame is not a lost line), then searched for by
+turning toward the side it was last seen on for ``search_s``, then the robot stops until the
+line is back.
 
 Two gates resume by themselves: a traffic light (red stops until green or until no lamp has been
 seen for ``light_forget_s``, yellow slows to ``yellow_scale``) and an obstacle stop on the sonar
@@ -74,7 +75,7 @@ class LineFollow(Behaviour):
         self._seen_t: float | None = None  # the line was last seen then ...
         self._side = 1.0  # ... on this side (+1 left, -1 right)
         self._frame_t: float | None = None
-        self._command = (0.0, 0.0, 0.0)  # (vx, vy, omega) from the last frame that saw the line
+        self._command = (0.0, 0.0)  # (vx, omega) from the last frame that saw the line
 
     # ------------------------------------------------------------------ gates
 
@@ -105,15 +106,14 @@ class LineFollow(Behaviour):
                 return d
         return None
 
-    def _steer(self, line: LineDetection, p: Perception) -> tuple[float, float, float]:
+    def _steer(self, line: LineDetection, p: Perception) -> tuple[float, float]:
         prm = self.params
         dt = MAX_DT if self._frame_t is None else min(max(p.frame_t - self._frame_t, 1e-3), MAX_DT)
         if self.state not in ("follow", "coast"):
             self.pid.reset()  # a re-found line starts the loop afresh
         omega = self.pid.update(math.radians(line.deflection_deg), dt)
         bend = min(1.0, abs(line.deflection_deg) / prm.curve_deg)
-        vx = prm.speed_mps * (1.0 - (1.0 - prm.curve_min) * bend)
-        return vx, 0.0, omega
+        return prm.speed_mps * (1.0 - (1.0 - prm.curve_min) * bend), omega
 
     def propose(self, p: Perception) -> Proposal | None:
         if self._obstacle(p):
@@ -130,7 +130,7 @@ class LineFollow(Behaviour):
             if line.deflection_deg:
                 self._side = math.copysign(1.0, line.deflection_deg)
         elif self.state in ("follow", "coast", "search"):
-            lost_for = p.t - (self._seen_t or p.t)
+            lost_for = p.t - (self._seen_t if self._seen_t is not None else p.t)
             prm = self.params
             self.state = ("coast" if lost_for < prm.coast_s else
                           "search" if lost_for < prm.coast_s + prm.search_s else "lost")
@@ -139,8 +139,8 @@ class LineFollow(Behaviour):
             return Proposal(self.name, self.priority, stop=True, reason="red light")
         scale = self.params.yellow_scale if light == "yellow" else 1.0
         if self.state == "follow" or self.state == "coast":
-            vx, vy, omega = self._command
-            return Proposal(self.name, self.priority, vx=vx * scale, vy=vy * scale, omega=omega,
+            vx, omega = self._command
+            return Proposal(self.name, self.priority, vx=vx * scale, omega=omega,
                             reason=f"line {self.state}" + (" (yellow)" if scale != 1.0 else ""))
         if self.state == "search":
             vx = self.params.search_speed_mps * scale if self.env.robot.kinematics == "ackermann" else 0.0
