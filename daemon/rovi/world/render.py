@@ -1,8 +1,9 @@
 """What the robot's camera sees: the world at a time, drawn from a camera pose.
 
 The floor (its colour, speckle, lighting gradient and tape) is one top-down texture, rebuilt
-only when the timeline says tape or a flat card appeared or vanished, and mapped into the
-image by the floor plane's homography. Everything on it (cards, flat or upright, walls, box
+only when the snapshot's ``floor_version`` changes, and mapped into the image by the floor
+plane's homography (one grey channel when nothing on the floor has colour: the warp is the
+largest cost). Everything on it (cards, flat or upright, walls, box
 faces, balls, traffic lights) is drawn over it far to near; polygons are clipped against the
 camera's near plane first, so one that reaches behind the camera still draws right. Cards,
 flat ones too, are warped from their own mip-mapped bitmaps rather than painted into the
