@@ -108,6 +108,7 @@ def test_traffic_light_red_stops_until_green_yellow_slows():
     assert b.propose(seen(0.2, line(0.0), light("red"))).stop
     assert b.propose(seen(0.3, line(0.0), light("off"))).stop  # a lamp flickering off is still red
     assert b.propose(seen(1.5, line(0.0))).stop
+    assert b.propose(seen(1.55, line(0.0), light("yellow"))).stop  # red + amber, or a misread lamp: still red
     go = b.propose(seen(1.6, line(0.0), light("green")))
     assert not go.stop and go.vx == pytest.approx(0.2)
 

@@ -9,7 +9,8 @@ turning toward the side it was last seen on for ``search_s``, then the robot sto
 line is back.
 
 Two gates resume by themselves: a traffic light (red stops until green or until no lamp has been
-seen for ``light_forget_s``, yellow slows to ``yellow_scale``) and an obstacle stop on the sonar
+seen for ``light_forget_s``; a yellow seen after red keeps it stopped, else yellow slows to
+``yellow_scale``) and an obstacle stop on the sonar
 with hysteresis (stop below ``obstacle_stop_mm``, go again above ``obstacle_clear_mm``).
 """
 
@@ -93,7 +94,10 @@ class LineFollow(Behaviour):
                if isinstance(d, TrafficLightDetection) and d.label in ("red", "yellow", "green")]
         lit = [x for x in lit if x[0] >= limit]
         if lit:
-            self.light, self._light_t = max(lit)[1], p.t
+            state = max(lit)[1]
+            if not (self.light == "red" and state == "yellow"):  # red holds until green (or red + amber)
+                self.light = state
+            self._light_t = p.t
         elif self._light_t is not None and p.t - self._light_t >= self.params.light_forget_s:
             self.light = "none"
         return self.light
