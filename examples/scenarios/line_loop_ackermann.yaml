@@ -1,0 +1,9 @@
+description: line_follow steers an Ackermann car one lap of a loop with 0.6 m curves at 0.2 m/s
+world: ../worlds/line_loop_wide.yaml
+config: ../sim/line_ackermann.yaml
+duration_s: 34
+criteria:
+  - {metric: tape_progress, target: loop, min: 1.0}                       # one lap
+  - {metric: tape_distance_m, target: loop, stat: p95, after_s: 1, max: 0.02}
+  - {metric: tape_distance_m, target: loop, stat: max, max: 0.06}         # never lost
+  - {metric: collisions, max: 0}

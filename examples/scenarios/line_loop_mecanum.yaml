@@ -1,0 +1,9 @@
+description: line_follow drives one lap of a loop with 0.3 m curves at 0.2 m/s, mecanum wheels
+world: ../worlds/line_loop.yaml
+config: ../sim/line_mecanum.yaml
+duration_s: 30
+criteria:
+  - {metric: tape_progress, target: loop, min: 1.0}                       # one lap
+  - {metric: tape_distance_m, target: loop, stat: p95, after_s: 1, max: 0.02}
+  - {metric: tape_distance_m, target: loop, stat: max, max: 0.06}         # never lost
+  - {metric: collisions, max: 0}
