@@ -1,0 +1,11 @@
+description: color_warning beeps once per ball that appears and lights the LEDs in its colour
+world: ../worlds/color_balls.yaml
+config: ../sim/color_warning.yaml
+duration_s: 13.5
+criteria:
+  - {metric: beeps, min: 4, max: 4}
+  - {metric: rgb_error, args: {expect: [255, 0, 0]}, after_s: 1.5, until_s: 3.0, stat: max, max: 0}
+  - {metric: rgb_error, args: {expect: [0, 255, 0]}, after_s: 4.5, until_s: 6.0, stat: max, max: 0}
+  - {metric: rgb_error, args: {expect: [0, 0, 255]}, after_s: 7.5, until_s: 9.0, stat: max, max: 0}
+  - {metric: rgb_error, args: {expect: [255, 0, 0]}, after_s: 10.5, until_s: 12.0, stat: max, max: 0}
+  - {metric: rgb_error, args: {expect: [0, 0, 0]}, after_s: 12.9, stat: max, max: 0}   # off once gone
