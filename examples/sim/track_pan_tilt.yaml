@@ -1,0 +1,42 @@
+# track in pan_tilt mode: the camera's pan-tilt (servo 2 pans, servo 1 tilts) follows a rolling
+# ball while the robot stays put. Used by examples/scenarios/track_pan_tilt.yaml.
+camera:
+  source: world
+  width: 640
+  height: 480
+  fps: 30
+
+world:
+  file: ../worlds/ball_path.yaml
+  start: [0.0, 0.0, 0.0]
+  camera: {x: 0.06, z: 0.12, tilt_deg: 10, hfov_deg: 62}
+  pan_tilt: {pan_servo: 2, tilt_servo: 1, pan_center_us: 1500, tilt_center_us: 1600}
+
+detectors:
+  color:
+    thresholds: lab.yaml
+    colors: [red]
+
+behaviours:
+  track: {color: red, mode: pan_tilt}
+
+link:
+  port: emulator
+
+robot:
+  kinematics: diff
+  wheel_radius_m: 0.033
+  track_width_m: 0.15
+  ticks_per_rev: 1320
+  max_wheel_speed_mps: 0.2356   # the backends' wheel: 1500 ticks/s at full PWM
+  motor_map: [0, 1]
+
+pid:
+  motor_mode: ticks
+
+logging:
+  level: INFO
+  target: stderr
+
+stats:
+  interval_s: 5
