@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +23,8 @@ from rovi.world.metrics import Run, evaluate
 from rovi.world.scenario import Scenario
 
 log = logging.getLogger("rovi.world")
+
+WALL_LIMIT_FACTOR = 4  # a backend at a quarter of real time or slower: the run is abandoned, not waited out
 
 
 @dataclass
@@ -109,7 +112,8 @@ def run_scenario(scenario: Scenario, backend: str = "emulator", seed: int | None
     error = None
     try:
         daemon.start()
-        status = daemon.run(duration=duration)
+        threading.Thread(target=_stop_at, args=(daemon, source.sim, duration), daemon=True).start()
+        status = daemon.run()
         if status != 0:
             error = f"daemon exited {status} ({daemon.exit_reason})"
     finally:
@@ -138,6 +142,11 @@ def run_scenario(scenario: Scenario, backend: str = "emulator", seed: int | None
                        round(math.degrees(sim.plant.pose.theta), 1)],
         "events": len(sim.events),
     }
+    if len(sim.records) > 1 and sim.records[-1]["wall"] > sim.records[0]["wall"]:
+        # World (the backend's) time over wall time: below 1 the firmware ran slower than real time
+        # (simavr on a busy host), and the whole run was stretched to match it.
+        first, last = sim.records[0], sim.records[-1]
+        figures["mcu_time_ratio"] = round((last["t"] - first["t"]) / (last["wall"] - first["wall"]), 3)
     if sim.records and sim.records[-1].get("odo"):
         last = sim.records[-1]
         figures["odometry_error_m"] = round(math.hypot(last["odo"][0] - last["x"], last["odo"][1] - last["y"]), 4)
@@ -150,6 +159,19 @@ def run_scenario(scenario: Scenario, backend: str = "emulator", seed: int | None
                    f"{scenario.name} on {backend}, seed {config.world.seed}: {'PASS' if result.passed else 'FAIL'}")
         result.plot = plot
     return result
+
+
+def _stop_at(daemon, sim, duration: float, poll_s: float = 0.02) -> None:
+    """End the run when world time reaches ``duration``; give up if it crawls (a backend that stopped)."""
+    start = time.monotonic()
+    while not daemon.exit_reason:
+        if sim.now() >= duration:
+            daemon.request_stop("duration")
+            return
+        if time.monotonic() - start > WALL_LIMIT_FACTOR * duration + 30:
+            daemon.request_stop("world time stalled")
+            return
+        time.sleep(poll_s)
 
 
 def write_plot(path: str, world, records, events, collisions, title: str = "") -> None:

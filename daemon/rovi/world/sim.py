@@ -60,7 +60,9 @@ class WorldSim:
         self._thread: threading.Thread | None = None
         self._channel: Channel | None = None
         self._odometry = None
-        self._t0: float | None = None
+        self._t0: float | None = None  # wall clock at attach
+        self._mcu0: float | None = None  # the backend's t_ms at the first physics step
+        self._world_t = 0.0
         self._servos: list[int] = []
         self._sonar_sent: int | None = None
         self.records: list[dict] = []
@@ -74,8 +76,13 @@ class WorldSim:
     # ------------------------------------------------------------------ time and camera
 
     def now(self) -> float:
-        """World time: seconds since the backend was attached (0 before)."""
-        return 0.0 if self._t0 is None else time.monotonic() - self._t0
+        """World time: the backend's own clock (its ``t_ms``) since the first physics step, 0 before.
+
+        The firmware's clock, not the host's: simavr on a busy host can run slower than the wall
+        clock, and then the wheels, the deadman and the world must all slow down together, or a
+        scenario would judge a robot for time its firmware never had.
+        """
+        return self._world_t
 
     def snapshot(self, t: float | None = None) -> Snapshot:
         return self.timeline.snapshot(self.now() if t is None else t)
@@ -162,8 +169,20 @@ class WorldSim:
                 self._halt.wait(delay)
 
     def step(self) -> None:
-        """One physics step at the current world time."""
-        t = self.now()
+        """One physics step: read the backend, advance the plant to its clock, then fire due events."""
+        state = self._channel.call({"cmd": "state"})
+        mcu_ms = state.get("t_ms")
+        if mcu_ms is None:  # a backend without a clock: the wall clock stands in
+            mcu_ms = (time.monotonic() - (self._t0 or time.monotonic())) * 1000
+        if self._mcu0 is None or mcu_ms < self._mcu0 + self._world_t * 1000 - 1000:  # first step, or a reset
+            self._mcu0 = mcu_ms - self._world_t * 1000
+        t = self._world_t = max(self._world_t, (mcu_ms - self._mcu0) / 1000)
+        counts = [w["count"] for w in state["wheels"]]
+        snap = self.timeline.snapshot(t)
+        with self._lock:
+            self._servos = list(state.get("servos", []))
+            collided = self.plant.step(counts, self._servos, snap)
+            pose = self.plant.pose
         with self._lock:
             fired = self.timeline.advance(t)
         for e in fired:
@@ -171,13 +190,9 @@ class WorldSim:
                                 "push": e.push})
             if e.push is not None:
                 self._push(*e.push)
-        state = self._channel.call({"cmd": "state"})
-        counts = [w["count"] for w in state["wheels"]]
-        snap = self.timeline.snapshot(t)
-        with self._lock:
-            self._servos = list(state.get("servos", []))
-            collided = self.plant.step(counts, self._servos, snap)
-            pose = self.plant.pose
+                pose = self.plant.pose
+        if fired:
+            snap = self.timeline.snapshot(t)
         if collided:
             self.collisions.append({"t": round(t, 3), "x": round(pose.x, 4), "y": round(pose.y, 4)})
             log.info("world: collision at (%.2f, %.2f)", pose.x, pose.y)
@@ -215,7 +230,7 @@ class WorldSim:
 
     def _record(self, t: float, pose, state: dict, sonar_mm: int, snap: Snapshot) -> None:
         buzzer = state.get("buzzer", {})
-        rec = {"t": round(t, 4), "x": round(pose.x, 5), "y": round(pose.y, 5), "theta": round(pose.theta, 5),
+        rec = {"t": round(t, 4), "wall": round(time.monotonic() - self._t0, 4), "x": round(pose.x, 5), "y": round(pose.y, 5), "theta": round(pose.theta, 5),
                "odo": [round(v, 5) for v in self.odometry_pose()] if self._odometry is not None else None,
                "motors": state.get("motors"), "sonar_mm": sonar_mm, "beeps": buzzer.get("beeps", 0),
                "buzzer_on": bool(buzzer.get("on")), "rgb": state.get("rgb"), "servos": state.get("servos"),
