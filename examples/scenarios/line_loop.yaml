@@ -2,7 +2,7 @@ description: line_follow drives one lap of a loop with 0.3 m curves at 0.2 m/s, 
 world: ../worlds/line_loop.yaml
 config: ../sim/line_diff.yaml
 duration_s: 30
-backends: [emulator]   # simavr: see the note in docs/behaviours.md
+backends: [emulator, simavr]
 criteria:
   - {metric: tape_progress, target: loop, min: 1.0}                       # one lap
   - {metric: tape_distance_m, target: loop, stat: p95, after_s: 1, max: 0.02}
