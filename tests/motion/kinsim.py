@@ -81,7 +81,8 @@ class Sim:
         self.speeds = [0.0] * self.robot.wheels  # rim speeds now
         self.travel = [0.0] * self.robot.wheels  # metres each wheel turned
         self.path: list[tuple[float, Pose]] = [(0.0, self.true)]
-        self.collisions = 0
+        self.collisions = 0  # times it ran into something (one per contact, however long it pushes)
+        self._blocked = False
         self.sonar_mm: int | None = None
         self.sonar_t: float | None = None
         self._next_sonar = 0.0
@@ -138,10 +139,12 @@ class Sim:
         new = Pose(p.x + step.vx * math.cos(mid) - step.vy * math.sin(mid),
                    p.y + step.vx * math.sin(mid) + step.vy * math.cos(mid), wrap(p.theta + step.omega))
         if any(b.distance(new.x, new.y) < self.footprint_m for b in self.boxes):
-            if not any(b.distance(p.x, p.y) < self.footprint_m for b in self.boxes):
+            if not self._blocked:
                 self.collisions += 1
+            self._blocked = True
             self.true = Pose(p.x, p.y, new.theta)  # blocked: it may still turn on the spot
             return
+        self._blocked = False
         self.true = new
 
     def push(self, forward_m: float = 0.0, left_m: float = 0.0, turn_rad: float = 0.0) -> None:
