@@ -198,3 +198,17 @@ def test_passing_a_waypoint_within_capture_counts_instead_of_circling_back():
     # closing in within capture: straight on, no steering
     closing = nav(0.04).command(Pose(0.01, 0.003, 0.0), 0.03, 0.0, 0.05)
     assert closing.mode == "capture" and closing.omega == 0.0 and closing.vx > 0
+
+
+def test_a_link_loss_waits_instead_of_stalling():
+    from dataclasses import replace
+
+    goto = Goto(Goto.Params(waypoints=[[0.3, 0.0]], stall_s=1.0), Env(DIFF, PidConfig()))
+    sim = Sim()
+    sim.run([goto], 1.0)
+    frozen = replace(sim.perception(), link_up=False)
+    for i in range(60):  # 3 s without a link: the pose cannot move
+        p = goto.propose(replace(frozen, t=frozen.t + i * 0.05))
+    assert p.stop and p.reason == "link down at waypoint 1/1" and not goto.stalled
+    fly(sim, goto, seconds=20)
+    assert goto.done

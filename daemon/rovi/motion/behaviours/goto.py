@@ -16,7 +16,7 @@ Ackermann cannot turn in place, so it turns at ``min_speed_mps`` instead.
 
 (v, omega) are scaled down together when a wheel would exceed its top speed, so saturation
 never bends the path. ``stall_s`` without odometry progress while driving -> stop and say so
-(encoders dead, or the robot is stuck).
+(encoders dead, or the robot is stuck) until ``reset``; with the link down it waits.
 """
 
 from __future__ import annotations
@@ -186,10 +186,11 @@ class Mission(Behaviour):
         return self.index >= len(self.targets)
 
     def reset(self) -> None:
-        """The camera or link came back: keep the mission's progress, restart the controller."""
+        """The camera or link came back: keep the mission's progress, restart the controller, try again."""
         self.nav.new_goal()
         self._last_t = None
         self._progress = None
+        self.stalled = False
 
     def describe(self, index: int) -> str:
         return f"waypoint {index + 1}/{len(self.targets)}"
@@ -200,6 +201,9 @@ class Mission(Behaviour):
     def propose(self, p: Perception) -> Proposal | None:
         dt = DEFAULT_DT if self._last_t is None else min(max(p.t - self._last_t, 0.0), MAX_DT)
         self._last_t = p.t
+        if not p.link_up:  # no encoders either: wait, without counting it as a stall
+            self._progress = None
+            return Proposal(self.name, self.priority, stop=True, reason=f"link down at {self.describe(self.index)}")
         if self.stalled:
             return Proposal(self.name, self.priority, stop=True, reason=f"stalled at {self.describe(self.index)}: "
                             f"no odometry progress for {self.params.stall_s:g} s")
