@@ -1,0 +1,14 @@
+description: polygon drives a triangle, square, pentagon and hexagon in the 1 m circle on odometry, with wheel noise and a push
+world: ../worlds/polygon.yaml
+config: ../sim/polygon.yaml
+duration_s: 90
+backends: [emulator, simavr]
+criteria:
+  # every vertex (polygon.py: vertex k of the n-gon at (0.5 sin(2 pi k/n), 0.5 - 0.5 cos(2 pi k/n))), within 5 cm
+  - {metric: closest_approach_m, stat: max, max: 0.05, args: {points: [
+      [0.433, 0.75], [-0.433, 0.75], [0.0, 0.0],
+      [0.5, 0.5], [0.0, 1.0], [-0.5, 0.5],
+      [0.4755, 0.3455], [0.2939, 0.9045], [-0.2939, 0.9045], [-0.4755, 0.3455],
+      [0.433, 0.25], [0.433, 0.75], [0.0, 1.0], [-0.433, 0.75], [-0.433, 0.25]]}}
+  - {metric: radius_m, stat: max, max: 0.53, args: {center: [0.0, 0.5]}}   # inside the circle + 3 cm
+  - {metric: collisions, max: 0}
