@@ -114,10 +114,10 @@ class Pipeline(threading.Thread):
         latest = self.latest
         fresh = camera_ok and latest is not None and now - latest.t <= self.cfg.stale_s
         robot = self.actuator.robot
-        sonar_mm = None
+        sonar_mm = sonar_t = None
         sonar = robot.sonar
         if sonar is not None and now - sonar.t <= SENSOR_MAX_AGE_S and getattr(sonar.msg, "status", 0) == 0:
-            sonar_mm = sonar.msg.mm
+            sonar_mm, sonar_t = sonar.msg.mm, sonar.t
         pose = None
         if self.odometry is not None:
             enc = robot.encoders
@@ -128,4 +128,4 @@ class Pipeline(threading.Thread):
         kwargs = {"pose": pose} if pose is not None else {}
         return Perception(t=now, frame_t=latest.t if latest else None, frame_size=latest.size if latest else None,
                           detections=latest.detections if fresh else (), vision_ok=fresh, sonar_mm=sonar_mm,
-                          link_up=robot.state == "up", **kwargs)
+                          sonar_t=sonar_t, link_up=robot.state == "up", **kwargs)

@@ -1,0 +1,30 @@
+"""What the pipeline hands behaviours about the sonar: the reading and when it arrived, or nothing."""
+
+import time
+from types import SimpleNamespace
+
+from rovi.capture.thread import LatestSlot
+from rovi.config.schema import PipelineConfig
+from rovi.link import messages as m
+from rovi.link.session import Telemetry
+from rovi.service.pipeline import Pipeline
+from rovi.service.stats import PipelineStats
+
+
+def perceive(sonar):
+    robot = SimpleNamespace(sonar=sonar, encoders=None, state="up")
+    pipe = Pipeline(LatestSlot(), None, [], None, SimpleNamespace(robot=robot), PipelineStats(), PipelineConfig())
+    return pipe._perceive(time.monotonic(), True)
+
+
+def test_a_fresh_reading_carries_its_arrival_time_so_repeats_can_be_told_apart():
+    t = time.monotonic()
+    p = perceive(Telemetry(m.Sonar(t_ms=10, mm=420, status=m.SonarStatus.OK), t))
+    assert p.sonar_mm == 420 and p.sonar_t == t
+
+
+def test_stale_or_faulty_readings_are_nothing():
+    old = time.monotonic() - 5
+    assert perceive(Telemetry(m.Sonar(t_ms=10, mm=420, status=m.SonarStatus.OK), old)).sonar_t is None
+    bad = perceive(Telemetry(m.Sonar(t_ms=10, mm=0, status=m.SonarStatus.TIMEOUT), time.monotonic()))
+    assert bad.sonar_mm is None and bad.sonar_t is None
