@@ -69,8 +69,11 @@ def _describe(value: Any) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
-def convert(tp: Any, value: Any, path: KeyPath, ctx: Context, meta: dict | None = None) -> Any:
-    """Convert ``value`` to ``tp``; on a problem record it and return ``_INVALID``."""
+def convert(tp: Any, value: Any, path: KeyPath, ctx: Context, meta: dict | None = None, base: Any = None) -> Any:
+    """Convert ``value`` to ``tp``; on a problem record it and return ``_INVALID``.
+
+    ``base``: for a section, the field's own default; keys the value leaves out keep its values.
+    """
     meta = meta or {}
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
@@ -108,7 +111,7 @@ def convert(tp: Any, value: Any, path: KeyPath, ctx: Context, meta: dict | None 
         out = {str(k): convert(item_tp, v, path + (str(k),), ctx, meta) for k, v in value.items()}
         return _INVALID if any(v is _INVALID for v in out.values()) else out
     if dataclasses.is_dataclass(tp):
-        return build(tp, value, path, ctx)
+        return build(tp, value, path, ctx, base)
     if tp is bool:
         if not isinstance(value, bool):
             ctx.problem(path, f"expected true or false, got {_describe(value)}")
@@ -147,8 +150,11 @@ def convert(tp: Any, value: Any, path: KeyPath, ctx: Context, meta: dict | None 
     raise TypeError(f"config field type {tp!r} is not supported")
 
 
-def build(cls: type, value: Any, path: KeyPath, ctx: Context) -> Any:
+def build(cls: type, value: Any, path: KeyPath, ctx: Context, base: Any = None) -> Any:
     """Build dataclass ``cls`` from a mapping; unknown keys, bad values and missing required keys are problems.
+
+    Keys left out take ``base``'s values when given (a section whose default is not the class's own,
+    such as ``pid.turn``), else the class defaults.
 
     A class may define ``validate(self, ctx, path)`` for rules across fields; it runs only when every
     field converted, so it can trust the types.
@@ -167,9 +173,16 @@ def build(cls: type, value: Any, path: KeyPath, ctx: Context) -> Any:
     kwargs: dict[str, Any] = {}
     for name, f in fields.items():
         if name in value:
-            out = convert(hints[name], value[name], path + (name,), ctx, dict(f.metadata))
+            sub_base = None
+            if dataclasses.is_dataclass(hints[name]) and f.default_factory is not MISSING:
+                sub_base = f.default_factory()
+            elif base is not None and dataclasses.is_dataclass(hints[name]):
+                sub_base = getattr(base, name)
+            out = convert(hints[name], value[name], path + (name,), ctx, dict(f.metadata), sub_base)
             if out is not _INVALID:
                 kwargs[name] = out
+        elif base is not None:
+            kwargs[name] = getattr(base, name)
         elif f.default is MISSING and f.default_factory is MISSING:
             ctx.problem(path, f"missing required key '{name}'")
     if len(ctx.problems) > before:
