@@ -2,7 +2,7 @@ description: polygon drives a triangle, square, pentagon and hexagon in the 1 m 
 world: ../worlds/polygon.yaml
 config: ../sim/polygon.yaml
 duration_s: 90
-backends: [emulator, simavr]
+backends: [emulator]   # the firmware in simavr runs polygon_exact (the same course, noise off)
 criteria:
   # every vertex (polygon.py: vertex k of the n-gon at (0.5 sin(2 pi k/n), 0.5 - 0.5 cos(2 pi k/n))), within 5 cm
   - {metric: closest_approach_m, stat: max, max: 0.05, args: {points: [

@@ -2,7 +2,7 @@ description: polygon with the noise off holds every vertex of triangle to hexago
 world: ../worlds/polygon.yaml
 config: ../sim/polygon_exact.yaml
 duration_s: 90
-backends: [emulator]
+backends: [simavr]   # the suite runs the noisy course (polygon) on the emulator
 criteria:
   # every vertex (polygon.py: vertex k of the n-gon at (0.5 sin(2 pi k/n), 0.5 - 0.5 cos(2 pi k/n))), within 2 cm
   - {metric: closest_approach_m, stat: max, max: 0.02, args: {points: [
