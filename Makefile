@@ -20,7 +20,7 @@ generate: deps
 test: deps
 	$(MAKE) -C firmware all
 	$(MAKE) -C firmware/sim
-	$(PYTEST) -q
+	$(PYTEST) -q --durations=30
 
 # rovi in its own venv (/opt/rovi), linked to the unit's ExecStart path; a config already there is kept.
 install: deps
