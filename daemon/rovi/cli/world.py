@@ -39,9 +39,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     tune.add_argument("--backend", choices=("emulator", "simavr"), default="emulator")
     tune.add_argument("--rule", choices=("pd", "tyreus_luyben", "no_overshoot", "some_overshoot", "classic"),
                       default="pd", help="tuning rule from (Ku, Tu); heading needs no integral (default pd)")
-    tune.add_argument("--relay-rps", type=_positive, default=1.0, help="relay turn rate, rad/s")
-    tune.add_argument("--step-deg", type=_positive, default=90.0)
-    tune.add_argument("--seconds", type=_positive, default=8.0, help="relay duration (each step: half of it)")
+    tune.add_argument("--relay-rps", type=_seconds, default=1.0, help="relay turn rate, rad/s")
+    tune.add_argument("--step-deg", type=_seconds, default=90.0)
+    tune.add_argument("--seconds", type=_seconds, default=8.0, help="relay duration (each step: half of it)")
     tune.add_argument("--seed", type=_count, default=None)
     tune.add_argument("--json", action="store_true", help="one line (default: indented)")
     tune.set_defaults(func=_tune)
@@ -60,13 +60,6 @@ def _count(text: str) -> int:
 
 
 def _seconds(text: str) -> float:
-    value = float(text)
-    if not 0 < value <= 3600:  # also refuses nan
-        raise argparse.ArgumentTypeError("must be in (0, 3600]")
-    return value
-
-
-def _positive(text: str) -> float:
     value = float(text)
     if not 0 < value <= 3600:  # also refuses nan
         raise argparse.ArgumentTypeError("must be in (0, 3600]")
