@@ -99,6 +99,24 @@ def _line_of(problem: str) -> int:
     return int(match.group(1)) if match else 0
 
 
+def load_typed(path: str | os.PathLike, cls: type, what: str, reserved: tuple[str, ...] = ()) -> Any:
+    """A YAML file as one typed dataclass ``cls`` (a world file, a scenario); ConfigError lists every problem.
+
+    ``reserved``: fields the loader sets itself, refused in the file.
+    """
+    src = load_file(path)
+    ctx = Context(src.locate, Path(src.name).resolve().parent)
+    ctx.problems.extend(src.problems)
+    data = src.data if src.data is not None else {}
+    for key in reserved:
+        if isinstance(data, dict) and key in data:
+            ctx.problem((key,), "reserved key")
+    value = build(cls, data, (), ctx)
+    if ctx.problems or is_invalid(value):
+        raise ConfigError(ctx.problems or [f"{src.name}:1: {what}: invalid"])
+    return value
+
+
 def load_config(path: str | os.PathLike) -> Config:
     """Load and validate ``path``; ConfigError lists every problem."""
     return from_source(load_file(path))

@@ -16,9 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from rovi.config.fields import Context, build, is_invalid, opt
-from rovi.config.loader import KeyPath, load_file
-from rovi.errors import ConfigError
+from rovi.config.fields import Context, opt
+from rovi.config.loader import KeyPath
 from rovi.vision.scene import PALETTE
 
 BGR = tuple[int, int, int]
@@ -305,14 +304,8 @@ class WorldFile:
 
 def load_world(path: str | Path) -> WorldFile:
     """Load and validate a world file; ConfigError lists every problem as ``file:line: key: what``."""
-    src = load_file(path)
-    ctx = Context(src.locate, Path(src.name).resolve().parent)
-    ctx.problems.extend(src.problems)
-    data = src.data if src.data is not None else {}
-    if "source" in (data if isinstance(data, dict) else {}):
-        ctx.problem(("source",), "reserved key")
-    world = build(WorldFile, data, (), ctx)
-    if ctx.problems or is_invalid(world):
-        raise ConfigError(ctx.problems or [f"{src.name}:1: world: invalid"])
-    world.source = src.name
+    from rovi.config import load_typed
+
+    world = load_typed(path, WorldFile, "world", reserved=("source",))
+    world.source = str(path)
     return world

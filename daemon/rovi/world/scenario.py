@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from rovi.config.fields import Context, build, is_invalid, opt
-from rovi.config.loader import KeyPath, load_file
+from rovi.config.fields import Context, opt
+from rovi.config.loader import KeyPath
 from rovi.errors import ConfigError
 
 STATS = ("final", "mean", "max", "min", "p50", "p90", "p95", "p99", "sum", "count")
@@ -92,12 +92,9 @@ def find_scenario(name: str) -> Path:
 
 
 def load_scenario(name: str) -> Scenario:
+    from rovi.config import load_typed
+
     path = find_scenario(name)
-    src = load_file(path)
-    ctx = Context(src.locate, Path(src.name).resolve().parent)
-    ctx.problems.extend(src.problems)
-    scenario = build(Scenario, src.data, (), ctx)
-    if ctx.problems or is_invalid(scenario):
-        raise ConfigError(ctx.problems or [f"{src.name}:1: scenario: invalid"])
+    scenario = load_typed(path, Scenario, "scenario")
     scenario.name = path.stem
     return scenario
