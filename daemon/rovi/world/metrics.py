@@ -250,21 +250,16 @@ def tape_progress(run: Run, c: Criterion) -> float:
 def obstacle_gap_m(run: Run, c: Criterion) -> float:
     """Clearance between the robot's footprint and the nearest wall or box edge (args.boxes_only: boxes), metres,
     per record; only objects present at each record's time count."""
-    from rovi.world.plant import distance_to_segments
+    from rovi.world.plant import distance_to_segments, obstacles
     from rovi.world.timeline import Timeline
 
     radius = run.config.world.footprint_radius_m
-    boxes_only = bool(c.args.get("boxes_only", False))
+    walls = not c.args.get("boxes_only", False)
     timeline = Timeline(run.world)
     out = []
     for r in window(run, c):
         timeline.advance(r["t"])
-        snap = timeline.snapshot(r["t"])
-        segs = [] if boxes_only else [((w.start[0], w.start[1]), (w.end[0], w.end[1])) for w in snap.walls]
-        for box in snap.boxes:
-            if c.target is None or box.name == c.target:
-                k = box.corners()
-                segs += [(k[i], k[(i + 1) % 4]) for i in range(4)]
+        segs = obstacles(timeline.snapshot(r["t"]), walls, c.target)
         if segs:
             out.append(distance_to_segments(r["x"], r["y"], segs) - radius)
     return reduce(out, c.stat)

@@ -29,11 +29,13 @@ class TruePose:
     theta: float
 
 
-def obstacles(snap: Snapshot) -> list[Segment]:
-    """Every wall and box edge present at the snapshot, as floor segments."""
-    segs: list[Segment] = [((w.start[0], w.start[1]), (w.end[0], w.end[1])) for w in snap.walls]
-    for box in snap.boxes:
-        c = box.corners()
+def obstacles(snap: Snapshot, walls: bool = True, box: str | None = None) -> list[Segment]:
+    """Every wall and box edge present at the snapshot, as floor segments (``box``: only the box of that name)."""
+    segs: list[Segment] = [((w.start[0], w.start[1]), (w.end[0], w.end[1])) for w in snap.walls] if walls else []
+    for b in snap.boxes:
+        if box is not None and b.name != box:
+            continue
+        c = b.corners()
         segs += [(c[i], c[(i + 1) % 4]) for i in range(4)]
     return segs
 
