@@ -8,6 +8,7 @@ the emulator disagrees, the emulator is wrong.
 """
 
 import re
+import statistics
 import time
 from pathlib import Path
 
@@ -61,9 +62,10 @@ def test_hello_sets_the_telemetry_rates(backend, robot_on):
     enc_gaps = [b - a for a, b in zip(sorted(enc_t), sorted(enc_t)[1:])]
     sonar_gaps = [b - a for a, b in zip(sorted(sonar_t), sorted(sonar_t)[1:])]
     assert len(enc_gaps) >= 10 and len(sonar_gaps) >= 4
-    # MCU timestamps: the period as the MCU kept it (a sample the poll missed shows as 2x).
-    assert min(enc_gaps) == pytest.approx(20_000, rel=0.1)
-    assert min(sonar_gaps) == pytest.approx(50, rel=0.1)
+    # MCU timestamps: the period as the MCU kept it. The median, because the schedule keeps its grid:
+    # a late sample (a loaded host slows the emulator) is followed by a short gap, a missed poll shows 2x.
+    assert statistics.median(enc_gaps) == pytest.approx(20_000, rel=0.1)
+    assert statistics.median(sonar_gaps) == pytest.approx(50, rel=0.1)
 
 
 def test_pwm_duty_and_direction_reach_the_pins_and_encoders_count(backend, robot_on):

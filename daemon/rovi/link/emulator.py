@@ -532,7 +532,10 @@ class Emulator:
         for key in ("enc", "sonar", "status"):
             period = fw.periods_s[key]
             if period and now >= fw.next_due[key]:
-                fw.next_due[key] = max(fw.next_due[key] + period, now)
+                # The firmware's rule: keep the grid, but after a stall skip ahead instead of bursting.
+                fw.next_due[key] += period
+                if now >= fw.next_due[key]:
+                    fw.next_due[key] = now + period
                 out.append(self._telemetry_msg(key, now))
         return out
 
