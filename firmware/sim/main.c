@@ -375,6 +375,17 @@ static void service(void) {
     pace();
 }
 
+// --link may replace only what it made: nothing, or a symlink to a pty (an earlier run's, now stale).
+// Anything else at PATH (a file, a device node, someone's symlink) is refused, never deleted.
+static bool link_is_ours(const char *path, const char *pty) {
+    char target[256];
+    ssize_t n = readlink(path, target, sizeof target - 1);
+    if (n < 0)
+        return false;
+    target[n] = '\0';
+    return pty ? strcmp(target, pty) == 0 : strncmp(target, "/dev/pts/", 9) == 0;
+}
+
 static void usage(const char *argv0) {
     fprintf(stderr,
             "usage: %s [--baud N] [--quantum-us N] [--no-pace] [--sonar-mm N] [--no-sonar] [--link PATH] [--plain]\n"
@@ -467,10 +478,14 @@ int main(int argc, char **argv) {
 
     if (link_path) {
         // A stable name for the pty, like /dev/rovi-mcu from the udev rule.
+        if (lstat(link_path, &st) == 0 && !link_is_ours(link_path, NULL)) {
+            fprintf(stderr, "rovi-sim: --link %s: exists and is not a symlink to a pty; not replacing it\n", link_path);
+            return 2;
+        }
         unlink(link_path);
         if (symlink(g.link.path, link_path) < 0) {
             perror("rovi-sim: --link");
-            return 1;
+            return 2;
         }
     }
     if (plain)
@@ -504,7 +519,7 @@ int main(int argc, char **argv) {
         return 3;
     }
     // Leave without uart/thread teardown: nothing here can block on exit.
-    if (link_path)
+    if (link_path && link_is_ours(link_path, g.link.path))
         unlink(link_path);
     fflush(g.out);
     return 0;
