@@ -13,6 +13,7 @@ TARGETS = {
     "vision": "rovi.vision.bench",
     "pipeline": "rovi.service.bench",
     "world": "rovi.world.bench",
+    "pid": "rovi.link.pid_bench",
 }
 
 
