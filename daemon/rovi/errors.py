@@ -50,3 +50,11 @@ class VisionError(RoviError, ValueError):
 
 class CaptureError(RoviError, OSError):
     """A camera source could not be opened or stopped delivering frames."""
+
+
+class ControlError(RoviError, ValueError):
+    """A control request was refused (unknown behaviour, a value out of range...). ``field`` names the key."""
+
+    def __init__(self, message: str, field: str | None = None):
+        super().__init__(message)
+        self.field = field

@@ -14,8 +14,8 @@ from typing import Any
 
 from rovi.config.fields import Context, build, is_invalid
 from rovi.config.loader import Source, load_file, parse_text
-from rovi.config.schema import (CameraConfig, LinkConfig, LoggingConfig, PidConfig, PipelineConfig,
-                                RobotConfig, StatsConfig)
+from rovi.config.schema import (CameraConfig, ControlConfig, LinkConfig, LoggingConfig, PidConfig, PipelineConfig,
+                                RobotConfig, StatsConfig, WebConfig)
 from rovi.errors import ConfigError
 
 DEFAULT_PATH = "/etc/rovi/rovi.yaml"
@@ -28,8 +28,11 @@ SECTIONS: dict[str, type] = {
     "logging": LoggingConfig,
     "stats": StatsConfig,
     "pipeline": PipelineConfig,
+    "control": ControlConfig,
+    "web": WebConfig,
 }
-TOP_LEVEL = ("camera", "detectors", "behaviours", "link", "robot", "pid", "logging", "stats", "pipeline", "world")
+TOP_LEVEL = ("camera", "detectors", "behaviours", "link", "robot", "pid", "logging", "stats", "pipeline", "world",
+             "control", "web")
 
 
 @dataclass
@@ -42,6 +45,8 @@ class Config:
     logging: LoggingConfig = field(default_factory=LoggingConfig)
     stats: StatsConfig = field(default_factory=StatsConfig)
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    web: WebConfig = field(default_factory=WebConfig)
     world: Any = None  # rovi.world.config.WorldConfig when the config has a world: section
     detectors: list = field(default_factory=list)  # rovi.vision.base.Detector instances, config order
     behaviours: list = field(default_factory=list)  # rovi.motion.behaviour.Behaviour instances, config order

@@ -187,3 +187,26 @@ class PipelineConfig:
     workers: int | None = opt(None, lo=1, hi=64, doc="detector threads; default: CPU cores")
     tick_hz: float = opt(20.0, lo=1.0, hi=500.0, doc="motion decisions per second when frames do not arrive")
     stale_s: float = opt(0.5, lo=0.01, hi=10.0, doc="detections older than this count as nothing seen")
+
+
+@dataclass
+class ControlConfig:
+    """The control socket (``rovi ctl``); see docs/control.md."""
+
+    socket: str | None = opt("auto", doc="unix socket path; auto: $RUNTIME_DIRECTORY/control.sock under systemd "
+                                        "(RuntimeDirectory=rovi), else $XDG_RUNTIME_DIR/rovi/control.sock; null: off")
+    group: str | None = opt(None, doc="group that may use the socket (mode 0660); default: the daemon's own")
+    max_lease_s: float = opt(30.0, lo=0.1, hi=3600.0, doc="longest heartbeat lease a client may ask for")
+
+
+@dataclass
+class WebConfig:
+    """The web console: live view, detections, behaviour switches, threshold tuner (docs/control.md)."""
+
+    enabled: bool = opt(False, doc="off unless enabled; needs aiohttp (pip install 'rovi[web]')")
+    host: str = opt("127.0.0.1", doc="bind address; anything but loopback needs a token for changes")
+    port: int = opt(8080, lo=0, hi=65535, doc="0: any free port (the URL is logged)")
+    token: str | None = opt(None, doc="token for changes; default: generated into token_file on first start")
+    token_file: str = opt("/var/lib/rovi/web-token", doc="where the generated token is kept (mode 0600)")
+    stream_fps: float = opt(10.0, lo=0.5, hi=60.0, doc="cap of the MJPEG streams per viewer")
+    jpeg_quality: int = opt(75, lo=10, hi=100)
