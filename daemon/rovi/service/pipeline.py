@@ -9,7 +9,9 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+import numpy as np
 
 from rovi.capture import Frame
 from rovi.capture.thread import LatestSlot
@@ -35,6 +37,7 @@ class FrameResult:
     t: float
     size: tuple[int, int]
     detections: tuple[Detection, ...]
+    image: np.ndarray | None = field(default=None, compare=False, repr=False)  # for live views (not copied)
 
 
 class Pipeline(threading.Thread):
@@ -46,6 +49,7 @@ class Pipeline(threading.Thread):
         self._halt = threading.Event()
         self.latest: FrameResult | None = None
         self.decision: Decision | None = None
+        self.proposals: tuple[tuple[str, Proposal | None], ...] = ()  # each behaviour's last word, for status
         self._broken: set[str] = set()
         self._camera_ok = True
         self.crash: Exception | None = None
@@ -75,7 +79,7 @@ class Pipeline(threading.Thread):
             stages["wait"] = (t0 - frame.t) * 1000
             result = self.pool.run(frame.image)
             height, width = frame.image.shape[:2]
-            self.latest = FrameResult(frame.seq, frame.t, (width, height), tuple(result.detections))
+            self.latest = FrameResult(frame.seq, frame.t, (width, height), tuple(result.detections), frame.image)
             stages["detect"] = self.pool.critical_ms(result)  # the rest of the frame's time is daemon overhead
         t1 = time.monotonic()
         camera_ok = self.slot.camera_ok
@@ -85,7 +89,10 @@ class Pipeline(threading.Thread):
                 b.reset()
         perception = self._perceive(t1, camera_ok)
         if camera_ok:
-            decision = self.arbiter.decide([self._propose(b, perception) for b in self.behaviours], t1)
+            behaviours = self.behaviours  # one read: the control core may swap the list between ticks
+            proposals = [self._propose(b, perception) for b in behaviours]
+            self.proposals = tuple(zip((b.name for b in behaviours), proposals))
+            decision = self.arbiter.decide(proposals, t1)
         else:
             decision = self.arbiter.stop_now()  # camera lost: degraded, motors stopped
         t2 = time.monotonic()
