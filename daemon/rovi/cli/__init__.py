@@ -1,6 +1,7 @@
 """The ``rovi`` command line: one sub-module per sub-command, each with ``register(subparsers)``.
 
-Exit codes: 0 success, 2 usage or config error, 1 runtime failure.
+Exit codes: 0 success, 2 usage or config error, 1 runtime failure (also: stdout's reader went away,
+which ends the command quietly, without a traceback).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import importlib
 import sys
 
 from rovi import __version__
+from rovi.cli.common import end_main_on_closed_pipe, on_closed_pipe, pipe_closed
 from rovi.errors import ConfigError, RoviError
 
 COMMANDS = ("run", "check", "detect", "link", "emulate", "sim", "bench", "qr", "world")
@@ -31,14 +33,19 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    end_main_on_closed_pipe()
     try:
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here for output still buffered
+        return status
+    except BrokenPipeError:
+        return on_closed_pipe()
     except ConfigError as exc:
         for line in exc.problems:
             print(line, file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        return EXIT_OK
+        return on_closed_pipe() if pipe_closed() else EXIT_OK
     except RoviError as exc:
         print(f"rovi {args.command}: {exc}", file=sys.stderr)
         return EXIT_FAILURE

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import queue
 import statistics
 import sys
 import time
@@ -132,11 +133,17 @@ def _servo(robot, args, m) -> int:
 
 
 def _watch(robot, args, m) -> int:
-    robot.session.add_frame_hook(lambda frame, t: _print(_msg(frame.msg) | {"t": round(t, 4)})
+    # The link's I/O thread only queues; this thread prints, so a closed pipe ends the command here.
+    frames: queue.SimpleQueue = queue.SimpleQueue()
+    robot.session.add_frame_hook(lambda frame, t: frames.put((frame.msg, t))
                                  if frame.msg.NAME in ("ENCODERS", "SONAR", "STATUS", "ERROR") else None)
     deadline = None if args.seconds is None else time.monotonic() + args.seconds
     while deadline is None or time.monotonic() < deadline:
-        time.sleep(0.05)
+        try:
+            msg, t = frames.get(timeout=0.05)
+        except queue.Empty:
+            continue
+        _print(_msg(msg) | {"t_s": round(t, 4)})
     return 0
 
 

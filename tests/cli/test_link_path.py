@@ -1,0 +1,68 @@
+"""``--link PATH`` (rovi emulate, the simavr harness) never deletes what it did not make."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+ROVI = [sys.executable, "-m", "rovi"]
+
+
+def _harness_argv(link):
+    from rovi.link import simavr
+
+    try:
+        paths = simavr.ensure_built()
+    except Exception as exc:  # no toolchain here: the emulator half still runs
+        pytest.skip(f"simavr harness not buildable: {exc}")
+    return simavr.harness_argv(paths, json_line=True, link=str(link))
+
+
+def _emulate_argv(link):
+    return ROVI + ["emulate", "--json", "--link", str(link)]
+
+
+@pytest.mark.parametrize("argv_for", [_emulate_argv, _harness_argv], ids=["emulate", "simavr"])
+def test_regular_file_at_link_path_is_refused_and_kept(tmp_path, argv_for):
+    victim = tmp_path / "precious.txt"
+    victim.write_text("keep me")
+    result = subprocess.run(argv_for(victim), capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL)
+    assert result.returncode == 2, result.stderr
+    assert victim.read_text() == "keep me" and not victim.is_symlink()
+    assert len(result.stderr.strip().splitlines()) == 1 and "not replacing" in result.stderr
+
+
+@pytest.mark.parametrize("argv_for", [_emulate_argv, _harness_argv], ids=["emulate", "simavr"])
+def test_someone_elses_symlink_is_refused_and_kept(tmp_path, argv_for):
+    link = tmp_path / "port"
+    link.symlink_to(tmp_path / "elsewhere")
+    result = subprocess.run(argv_for(link), capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL)
+    assert result.returncode == 2, result.stderr
+    assert os.readlink(link) == str(tmp_path / "elsewhere")
+
+
+@pytest.mark.parametrize("argv_for", [_emulate_argv, _harness_argv], ids=["emulate", "simavr"])
+def test_stale_pty_symlink_is_replaced_and_removed_on_exit(tmp_path, argv_for):
+    link = tmp_path / "port"
+    link.symlink_to("/dev/pts/999")  # what an earlier, killed run leaves behind
+    proc = subprocess.Popen(argv_for(link), stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        first = json.loads(proc.stdout.readline())
+        assert os.readlink(link) == first["pty"]
+        proc.stdin.write('{"cmd": "quit"}\n')
+        proc.stdin.flush()
+        assert proc.wait(timeout=10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=5)
+    assert not os.path.lexists(link)
+
+
+def test_link_in_missing_folder_is_one_line_exit_two(tmp_path):
+    result = subprocess.run(_emulate_argv(tmp_path / "no" / "x"), capture_output=True, text=True, timeout=30,
+                            stdin=subprocess.DEVNULL)
+    assert result.returncode == 2
+    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
