@@ -57,6 +57,7 @@ class Daemon:
         self.capture: CaptureThread | None = None
         self.pipeline: Pipeline | None = None
         self.pool: DetectorPool | None = None
+        self.control = None  # rovi.control.Control: the control core and its front ends
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self.camera_state = "starting"
@@ -104,6 +105,13 @@ class Daemon:
             attach(self.robot, self.pipeline.odometry)
         self.capture.start()
         self.pipeline.start()
+        try:
+            from rovi.control import attach
+
+            self.control = attach(self)  # listening before READY=1, so `rovi ctl` works once systemd says so
+        except BaseException:
+            self.shutdown()
+            raise
         self.notifier.notify(READY=1, STATUS=self.status_text())
         event(log, "ready", "ready: %d detectors (%s), %d behaviours (%s), %d workers", len(cfg.detectors),
               ", ".join(d.name for d in cfg.detectors) or "none", len(cfg.behaviours),
@@ -227,6 +235,8 @@ class Daemon:
     def shutdown(self) -> None:
         self.notifier.notify(STOPPING=1, STATUS="stopping")
         acked = False
+        if self.control is not None:
+            self.control.close()  # no client changes anything while we stop
         if self.pipeline is not None:
             self.pipeline.stop()  # no motor command may follow the STOP...
         if self.robot is not None:

@@ -1,0 +1,50 @@
+"""Operating a running robot: the control core and its front ends (see docs/control.md).
+
+``core`` is the one in-process API (status, behaviours, target colour, running, e-stop, leases,
+thresholds); ``unix`` serves it to ``rovi ctl`` over a unix socket; ``web`` is the browser console.
+The daemon calls ``attach`` once its pipeline runs and ``Control.close`` before it stops the motors.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from rovi.control.core import ControlCore
+from rovi.service.logs import event
+
+log = logging.getLogger("rovi.control")
+
+
+class Control:
+    def __init__(self, core: ControlCore, socket=None, web=None):
+        self.core, self.socket, self.web = core, socket, web
+
+    def close(self) -> None:
+        for part in (self.web, self.socket, self.core):
+            if part is not None:
+                part.close()
+
+
+def attach(daemon) -> Control:
+    """The core on ``daemon`` plus the front ends its config enables; RoviError when one cannot start."""
+    from rovi.control.unix import ControlSocket, resolve_path
+
+    cfg = daemon.config
+    core = ControlCore(daemon)
+    control = Control(core)
+    try:
+        path = resolve_path(cfg.control.socket)
+        if path is not None:
+            control.socket = ControlSocket(core, path, cfg.control.group)
+            event(log, "control_socket", "control socket %s (rovi ctl --socket %s)", path, path)
+        else:
+            event(log, "control_socket", "control socket off (set control.socket to a path to use rovi ctl)")
+        if cfg.web.enabled:
+            from rovi.control.web import WebConsole
+
+            control.web = WebConsole(core, cfg.web)
+            event(log, "web_console", "web console at %s", control.web.url, rovi_url=control.web.url)
+    except BaseException:
+        control.close()
+        raise
+    return control

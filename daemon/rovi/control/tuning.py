@@ -1,0 +1,353 @@
+"""Thresholds at run time: edit a file's colours in memory, hot-reload the detectors using them, save atomically.
+
+An edit changes the in-memory table at once (the tuner's mask follows it); the detectors that use the
+file are rebuilt on a worker thread (their lookup table takes a few hundred ms) and swapped into the pool
+between two frames, so no frame is dropped or seen half-updated. Edits made while a rebuild runs are
+coalesced into the next one. Nothing is written until ``save``: temp file, fsync, one ``.bak`` of the old
+file, rename.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import threading
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from rovi.errors import ControlError
+from rovi.resources import data_dir
+from rovi.vision import masks, thresholds
+from rovi.vision.thresholds import CHANNEL_MAX, MAX_COLORS, SPACES, ColorRange
+
+log = logging.getLogger("rovi.control")
+
+NAME_CHARS = set("abcdefghijklmnopqrstuvwxyz0123456789_-")
+CONVERSION = {"lab": cv2.COLOR_BGR2LAB, "hsv": cv2.COLOR_BGR2HSV}
+
+
+def check_name(name, field: str = "color") -> str:
+    if not isinstance(name, str) or not name or len(name) > 32 or not set(name) <= NAME_CHARS:
+        raise ControlError(f"{field}: {name!r} is not a colour name (1-32 of a-z 0-9 _ -)", field)
+    return name
+
+
+def check_triple(value, space: str, field: str) -> tuple[int, int, int]:
+    names = SPACES[space]
+    if not isinstance(value, (list, tuple)) or len(value) != 3:
+        raise ControlError(f"{field}: expected three whole numbers [{', '.join(names)}], got {value!r:.40}", field)
+    out = []
+    for v, channel, top in zip(value, names, CHANNEL_MAX[space]):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v):
+            raise ControlError(f"{field}: channel {channel}: {v!r} is not a whole number", field)
+        if not 0 <= v <= top:
+            raise ControlError(f"{field}: channel {channel}: {int(v)} is outside 0-{top}", field)
+        out.append(int(v))
+    return out[0], out[1], out[2]
+
+
+def make_range(name: str, space: str, lo, hi) -> ColorRange:
+    lo, hi = check_triple(lo, space, "min"), check_triple(hi, space, "max")
+    for i, channel in enumerate(SPACES[space]):
+        if lo[i] > hi[i] and not (space == "hsv" and i == 0):  # only an HSV hue may wrap through 180
+            raise ControlError(f"min: {list(lo)} is above max {list(hi)} in channel {channel}", "min")
+    return ColorRange(name, space, lo, hi)
+
+
+def range_json(r: ColorRange) -> dict:
+    return {"min": list(r.lo), "max": list(r.hi)}
+
+
+def dump(space: str, colors: dict[str, ColorRange]) -> str:
+    lines = ["# written by rovi (control: thresholds save)", f"space: {space}"]
+    for r in colors.values():
+        lines.append(f"{r.name}:\n  min: [{', '.join(map(str, r.lo))}]\n  max: [{', '.join(map(str, r.hi))}]")
+    return "\n".join(lines) + "\n"
+
+
+def write_atomically(path: Path, text: str) -> Path | None:
+    """Write ``text`` to ``path`` so that a crash at any point leaves either the old or the new file;
+    the old one is kept as ``path.bak``. Returns the backup's path (None when there was no old file)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    backup = path.with_name(path.name + ".bak")
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        had_old = path.exists()
+        if had_old:
+            os.link(path, backup.with_name(backup.name + ".new"))  # the old file under a second name...
+            os.replace(backup.with_name(backup.name + ".new"), backup)  # ...becomes the one backup
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise ControlError(f"thresholds save: cannot write {path}: {exc.strerror or exc}", "file") from None
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)  # the rename itself survives a power cut
+    finally:
+        os.close(dir_fd)
+    return backup if had_old else None
+
+
+def shipped(path: Path) -> bool:
+    try:
+        return path.resolve().parent == data_dir("thresholds").resolve()
+    except FileNotFoundError:
+        return False
+
+
+class ThresholdFile:
+    """One thresholds file as the running detectors use it."""
+
+    def __init__(self, path: Path, table: thresholds.Thresholds, save_dir: Path):
+        self.path = path
+        self.space = table.space
+        self.colors: dict[str, ColorRange] = dict(table.colors)
+        # a shipped seed set is never overwritten: saving puts the file next to the config, where the
+        # config's relative name finds it first
+        self.save_path = save_dir / path.name if shipped(path) else path
+        self.dirty = False
+
+    def to_json(self) -> dict:
+        return {"file": str(self.path), "save_path": str(self.save_path), "space": self.space, "dirty": self.dirty,
+                "colors": {n: range_json(r) for n, r in self.colors.items()}}
+
+    def get(self, name: str) -> ColorRange:
+        if name not in self.colors:
+            raise ControlError(f"color: {name!r} is not in {self.path.name} (has: {', '.join(self.colors)})", "color")
+        return self.colors[name]
+
+
+class Tuner:
+    """The thresholds files of the pool's colour detectors, and the worker that hot-reloads them."""
+
+    def __init__(self, pool, base_dir: Path):
+        self.pool = pool
+        self.base_dir = base_dir
+        self.files: dict[Path, ThresholdFile] = {}
+        self._lock = threading.Lock()
+        self._wake = threading.Condition(self._lock)
+        self._pending = False
+        self._closed = False
+        self.generation = 0  # edits made
+        self.applied = 0  # the generation the running detectors reflect
+        for d in pool.detectors:
+            if isinstance(d, masks.ColorBased):
+                path = self.path_of(d)
+                if path not in self.files:
+                    self.files[path] = ThresholdFile(path, thresholds.load(path), base_dir)
+        self._worker = threading.Thread(target=self._run, name="control-reload", daemon=True)
+        self._worker.start()
+
+    def path_of(self, detector) -> Path:
+        return thresholds.resolve(detector.params.thresholds, self.base_dir).resolve()
+
+    def file(self, name: str | None = None) -> ThresholdFile:
+        if not self.files:
+            raise ControlError("thresholds: no colour detector is configured", "file")
+        if name is None:
+            return next(iter(self.files.values()))
+        for path, f in self.files.items():
+            if name in (str(path), path.name):
+                return f
+        raise ControlError(f"file: {name!r} is not used by a detector (used: {', '.join(p.name for p in self.files)})",
+                           "file")
+
+    def users(self, f: ThresholdFile, color: str) -> list[str]:
+        """Detectors that select ``color`` from ``f``."""
+        return [d.name for d in self.pool.detectors if is_colour(d) and self.path_of(d) == f.path and color in _selected(d)]
+
+    # ------------------------------------------------------------------ edits
+
+    def set(self, f: ThresholdFile, name: str, lo, hi) -> ColorRange:
+        f.get(name)
+        return self._put(f, make_range(name, f.space, lo, hi))
+
+    def add(self, f: ThresholdFile, name: str, lo, hi) -> ColorRange:
+        check_name(name)
+        if name in f.colors:
+            raise ControlError(f"color: {name!r} already exists in {f.path.name}", "color")
+        return self._put(f, make_range(name, f.space, lo, hi))
+
+    def rename(self, f: ThresholdFile, old: str, new: str) -> None:
+        f.get(old)
+        check_name(new, "new")
+        if new in f.colors:
+            raise ControlError(f"new: {new!r} already exists in {f.path.name}", "new")
+        users = self.users(f, old)
+        if users:
+            raise ControlError(f"color: {old!r} is used by detectors.{', detectors.'.join(users)}; "
+                               f"add a copy under the new name instead", "color")
+        with self._lock:
+            f.colors = {(new if n == old else n): (dataclasses.replace(r, name=new) if n == old else r)
+                        for n, r in f.colors.items()}
+            self._edited(f)
+
+    def delete(self, f: ThresholdFile, name: str) -> None:
+        f.get(name)
+        users = self.users(f, name)
+        if users:
+            raise ControlError(f"color: {name!r} is used by detectors.{', detectors.'.join(users)}", "color")
+        if len(f.colors) == 1:
+            raise ControlError(f"color: {name!r} is the last colour of {f.path.name}", "color")
+        with self._lock:
+            del f.colors[name]
+            self._edited(f)
+
+    def _put(self, f: ThresholdFile, r: ColorRange) -> ColorRange:
+        with self._lock:
+            f.colors[r.name] = r
+            self._edited(f)
+        return r
+
+    def _edited(self, f: ThresholdFile | None) -> None:
+        """Count an edit and wake the worker (call with the lock held); a rebuild with nothing to
+        change is free, so every edit goes through it and ``applied`` stays in order."""
+        if f is not None:
+            f.dirty = True
+        self.generation += 1
+        self._pending = True
+        self._wake.notify_all()
+
+    def select(self, detector, colors: list[str]) -> None:
+        """Let ``detector`` find ``colors`` too (the target colour); rebuilt like an edit."""
+        f = self.files[self.path_of(detector)]
+        for c in colors:
+            f.get(c)
+        if len(colors) > MAX_COLORS:
+            raise ControlError(f"color: a detector finds at most {MAX_COLORS} colours", "color")
+        with self._lock:
+            params = dataclasses.replace(detector.params, colors=list(colors))
+            self.pool.detectors = [_Placeholder(d, params) if d is detector else d for d in self.pool.detectors]
+            self._edited(None)
+
+    def save(self, f: ThresholdFile) -> dict:
+        with self._lock:
+            text = dump(f.space, f.colors)
+        thresholds.parse(text, str(f.save_path))  # what `rovi check` will read must load
+        backup = write_atomically(f.save_path, text)
+        f.dirty = False
+        return {"file": str(f.save_path), "backup": str(backup) if backup else None}
+
+    def wait_applied(self, timeout: float) -> bool:
+        with self._lock:
+            target = self.generation
+            return self._wake.wait_for(lambda: self.applied >= target or self._closed, timeout)
+
+    # ------------------------------------------------------------------ reload
+
+    def _run(self) -> None:
+        while True:
+            with self._lock:
+                self._wake.wait_for(lambda: self._pending or self._closed)
+                if self._closed:
+                    return
+                self._pending = False
+                target = self.generation
+                plans = []
+                for d in self.pool.detectors:
+                    if is_colour(d):
+                        real = d.current if isinstance(d, _Placeholder) else d
+                        params = d.params
+                        f = self.files[self.path_of(real)]
+                        plans.append((d, real, params, tuple(f.colors[c] for c in _selected_params(real, params))))
+            built = []
+            for d, real, params, ranges in plans:
+                if isinstance(d, _Placeholder) or ranges != tuple(real.classifier.ranges):
+                    fresh = type(real)(params, ranges)
+                    fresh.prepare()  # the lookup table is built here, off the pipeline thread
+                    built.append((d, fresh))
+            with self._lock:
+                if built:
+                    swap = dict((id(d), fresh) for d, fresh in built)
+                    # one list assignment: the pool's next frame sees every new detector, none half-made
+                    self.pool.detectors = [swap.get(id(d), d) for d in self.pool.detectors]
+                if not self._pending:  # edits during the build: the next round applies them
+                    self.applied = target
+                self._wake.notify_all()
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            self._wake.notify_all()
+        self._worker.join(2.0)
+
+    # ------------------------------------------------------------------ picking
+
+    def pick(self, f: ThresholdFile, image: np.ndarray, x: int, y: int, margin: int, radius: int = 2) -> dict:
+        """target ± margin around the median colour near (x, y), as the kits' colour picker does."""
+        h, w = image.shape[:2]
+        if not (0 <= x < w and 0 <= y < h):
+            raise ControlError(f"x, y: ({x}, {y}) is outside the {w}x{h} frame", "x")
+        patch = cv2.cvtColor(image[max(0, y - radius):y + radius + 1, max(0, x - radius):x + radius + 1],
+                             CONVERSION[f.space]).reshape(-1, 3)
+        centre = np.median(patch, axis=0)
+        tops = CHANNEL_MAX[f.space]
+        lo = [int(max(0, c - margin)) for c in centre]
+        hi = [int(min(t, c + margin)) for c, t in zip(centre, tops)]
+        return {"value": [int(c) for c in centre], "min": lo, "max": hi}
+
+    def auto(self, f: ThresholdFile, image: np.ndarray, rect, low_pct: float = 5.0, high_pct: float = 95.0) -> dict:
+        """A range from robust percentiles of a rectangle, with how well it separates that region from the rest:
+        ``inside`` the share of the region's pixels in range, ``outside`` the share of the rest not in range."""
+        h, w = image.shape[:2]
+        if not isinstance(rect, (list, tuple)) or len(rect) != 4 or not all(isinstance(v, int) for v in rect):
+            raise ControlError(f"rect: expected [x, y, w, h] in whole pixels, got {rect!r:.40}", "rect")
+        x, y, rw, rh = rect
+        x0, y0, x1, y1 = max(0, x), max(0, y), min(w, x + rw), min(h, y + rh)
+        if x1 - x0 < 2 or y1 - y0 < 2:
+            raise ControlError(f"rect: {list(rect)} holds fewer than 2x2 pixels of the {w}x{h} frame", "rect")
+        converted = cv2.cvtColor(image, CONVERSION[f.space])
+        region = converted[y0:y1, x0:x1].reshape(-1, 3)
+        lo = [int(v) for v in np.floor(np.percentile(region, low_pct, axis=0))]
+        hi = [int(v) for v in np.ceil(np.percentile(region, high_pct, axis=0))]
+        mask = masks.in_range(converted, ColorRange("auto", f.space, tuple(lo), tuple(hi)))  # type: ignore[arg-type]
+        inside_mask = np.zeros(mask.shape, bool)
+        inside_mask[y0:y1, x0:x1] = True
+        hits = mask > 0
+        inside = float(hits[inside_mask].mean())
+        rest = ~inside_mask
+        outside = float((~hits[rest]).mean()) if rest.any() else 1.0
+        return {"min": lo, "max": hi, "inside": round(inside, 3), "outside": round(outside, 3)}
+
+    def mask(self, f: ThresholdFile, name: str, image: np.ndarray) -> np.ndarray:
+        """The colour's raw mask (0/255) on ``image``: what the tuner shows next to the live view."""
+        return masks.in_range(cv2.cvtColor(image, CONVERSION[f.space]), f.get(name))
+
+
+class _Placeholder:
+    """Stands in the pool for a detector whose parameters changed until its rebuild is done: detects
+    with the old instance meanwhile, so the frames keep coming."""
+
+    def __init__(self, current, params):
+        current = current.current if isinstance(current, _Placeholder) else current
+        self.current, self.params, self.name = current, params, current.name
+
+    def detect(self, frame):
+        return self.current.detect(frame)
+
+    def draw(self, frame, detections):
+        return self.current.draw(frame, detections)
+
+    def prepare(self) -> None:
+        pass
+
+
+def is_colour(detector) -> bool:
+    """A detector whose colours come from a thresholds file (or one being rebuilt)."""
+    return isinstance(detector, (masks.ColorBased, _Placeholder))
+
+
+def _selected_params(detector, params) -> list[str]:
+    return list(params.colors) if type(detector).colors_key == "colors" else [params.color]
+
+
+def _selected(detector) -> list[str]:
+    real = detector.current if isinstance(detector, _Placeholder) else detector
+    return _selected_params(real, detector.params)
