@@ -7,13 +7,13 @@ CFLAGS += -std=gnu11 -Wall -Wextra -Wno-unused-parameter
 CPPFLAGS += -I/usr/include/simavr -Ibuild -I../rovi
 LDLIBS = -lsimavr -lsimavrparts -lelf -lpthread -lutil -lm
 
-SRCS = main.c pins.c meter.c robot.c sonar.c link.c
+SRCS = main.c pins.c meter.c robot.c sonar.c link.c mega.c
 OBJS = $(SRCS:%.c=build/%.o)
 
 rovi-sim: $(OBJS)
 	$(CC) $(CFLAGS) -o $@ $(OBJS) $(LDLIBS)
 
-build/%.o: %.c build/mega_pins.h sim.h meter.h robot.h sonar.h link.h ../rovi/board.h | build
+build/%.o: %.c build/mega_pins.h sim.h meter.h robot.h sonar.h link.h mega.h ../rovi/board.h | build
 	$(CC) $(CPPFLAGS) $(CFLAGS) -c -o $@ $<
 
 build/mega_pins.h: genpins.py $(ARDUINO_VARIANT) | build

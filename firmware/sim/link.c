@@ -39,6 +39,8 @@ static void link_push_byte(link_t *l) {
         return;
     l->rx_bytes++;
     l->last_rx_cycle = l->avr->cycle;
+    if (l->boot_start && l->avr->pc >= l->boot_start)
+        l->rx_in_boot++;
     avr_raise_irq(l->to_uart, byte);
 }
 
@@ -88,20 +90,39 @@ static void link_xon(struct avr_irq_t *irq, uint32_t value, void *param) {
         ((link_t *)param)->xoff = false;
 }
 
+int link_new_pty(link_t *l) {
+    struct termios raw;
+    memset(&raw, 0, sizeof raw);
+    cfmakeraw(&raw);
+    if (openpty(&l->master, &l->slave, l->path, &raw, NULL) < 0) {
+        l->master = l->slave = -1;
+        return -1;
+    }
+    // Keep our slave fd open: the pty then survives the host closing and reopening it,
+    // and bytes sent meanwhile wait for it like on a USB serial adapter's FIFO.
+    fcntl(l->master, F_SETFL, fcntl(l->master, F_GETFL) | O_NONBLOCK);
+    return 0;
+}
+
+void link_unplug(link_t *l) {
+    if (l->master >= 0)
+        close(l->master);
+    if (l->slave >= 0)
+        close(l->slave);
+    l->master = l->slave = -1;
+    // What was on the wire or in the adapter's FIFO goes with it.
+    l->rx_len = l->tx_len = 0;
+    l->rx_head = l->tx_head = 0;
+}
+
 int link_open(link_t *l, avr_t *avr, uint32_t baud) {
     memset(l, 0, sizeof *l);
     l->avr = avr;
     l->baud = baud;
     l->byte_cycles = baud ? (uint64_t)SIM_FREQ * 10 / baud : 0;
     l->rng = 0x9E3779B97F4A7C15ULL;
-    struct termios raw;
-    memset(&raw, 0, sizeof raw);
-    cfmakeraw(&raw);
-    if (openpty(&l->master, &l->slave, l->path, &raw, NULL) < 0)
+    if (link_new_pty(l) < 0)
         return -1;
-    // Keep our slave fd open: the pty then survives the host closing and reopening it,
-    // and bytes sent meanwhile wait for it like on a USB serial adapter's FIFO.
-    fcntl(l->master, F_SETFL, fcntl(l->master, F_GETFL) | O_NONBLOCK);
     // simavr's UART would otherwise usleep on status polls and print lines to stdout.
     uint32_t flags = 0;
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
@@ -149,6 +170,8 @@ static void link_write_host(link_t *l) {
 }
 
 void link_service(link_t *l) {
+    if (l->master < 0)
+        return;  // unplugged
     link_read_host(l);
     if (l->baud) {
         if (l->rx_len && !l->rx_timer) {

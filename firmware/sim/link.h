@@ -31,9 +31,15 @@ typedef struct {
     uint64_t faulted;        // bytes dropped or corrupted on purpose
     uint64_t rx_bytes, tx_bytes, tx_dropped;
     uint64_t last_rx_cycle;  // when the last host byte reached the UART
+    uint32_t boot_start;     // byte address of the boot section, 0 without a bootloader
+    uint64_t rx_in_boot;     // host bytes the UART got while the bootloader ran
 } link_t;
 
 int link_open(link_t *l, avr_t *avr, uint32_t baud);
+// A new pty (after link_unplug): like a USB serial adapter plugged in again.
+int link_new_pty(link_t *l);
+// Close the pty and drop queued bytes: the host sees its port vanish.
+void link_unplug(link_t *l);
 // Move bytes: pty -> queue -> UART (respecting XOFF and the baud), queue -> pty.
 void link_service(link_t *l);
 void link_state_json(const link_t *l, jbuf_t *b);

@@ -2,7 +2,7 @@
 
 Builds the ELF and the harness when missing, then becomes the harness (exec), so the
 process printing the pty is the one to signal. Control protocol on stdin/stdout as
-``rovi emulate``: state, sonar, perturb, hang, reset, silent, quit.
+``rovi emulate``: state, sonar, perturb, hang, reset, silent, quit (and replug).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "paced to the wall clock, with motors/encoders, sonar, servos, buzzer and RGB simulated "
                        "around it, until SIGTERM/SIGINT or a quit command. Prints the pty path (with --json: a "
                        "JSON line with pty, pid, backend, baud), then answers JSON-lines commands on stdin: "
-                       "state, sonar, perturb, hang, reset, silent, quit.")
+                       "state, sonar, perturb, hang, reset, silent, faults, replug (with --bootloader), quit.")
     p.add_argument("--json", action="store_true", help="first stdout line is a JSON object with pty and pid")
     p.add_argument("--baud", type=int, default=None,
                    help="throttle the UART to this baud rate (wire-true timing) and run the firmware built "
@@ -27,6 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--link", metavar="PATH", help="also make PATH a symlink to the pty (a stable port name)")
     p.add_argument("--no-sonar", action="store_true", help="no sonar on the I2C bus")
     p.add_argument("--quantum-us", type=int, default=None, help="pacing and I/O period (default 250 us)")
+    p.add_argument("--bootloader", action="store_true",
+                   help="a whole Mega 2560: the stk500v2 bootloader (arduino-core-avr) in the boot section with "
+                   "the board's fuses, so every reset runs it first, and the auto-reset circuit: opening the pty "
+                   "resets the board (DTR), unless the last close left HUPCL cleared; adds the replug command")
     p.add_argument("--rebuild", action="store_true", help="run make for the ELF and harness even if they exist")
     p.set_defaults(func=run)
 
@@ -39,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--baud: {args.baud} is outside 300..4000000")
     paths = simavr.ensure_built(elf=args.elf, rebuild=args.rebuild, baud=args.baud)
     argv = simavr.harness_argv(paths, baud=args.baud, json_line=args.json, link=args.link,
-                               no_sonar=args.no_sonar, quantum_us=args.quantum_us)
+                               no_sonar=args.no_sonar, quantum_us=args.quantum_us,
+                               bootloader=args.bootloader)
     os.execv(argv[0], argv)
     return 1  # not reached

@@ -24,6 +24,8 @@ from rovi.link import messages as m
 # Debian packages the harness needs (DESIGN.md, toolchain facts).
 HEADERS = (Path("/usr/include/simavr/sim_avr.h"), Path("/usr/include/simavr/parts/uart_pty.h"))
 TOOLS = ("avr-gcc", "make", "cc")
+# What a stock board has in its boot section (firmware/sim/mega.h names the same file).
+BOOTLOADER_HEX = Path("/usr/share/arduino/hardware/arduino/avr/bootloaders/stk500v2/stk500boot_v2_mega2560.hex")
 
 
 class SimUnavailable(LinkError):
@@ -120,9 +122,20 @@ def ensure_built(elf: str | os.PathLike | None = None, rebuild: bool = False, ba
     return p
 
 
+def bootloader_hex() -> Path:
+    """Debian arduino-core-avr's stk500v2 bootloader for the Mega 2560 (SimUnavailable if absent)."""
+    if not BOOTLOADER_HEX.is_file():
+        raise SimUnavailable(f"the Mega's bootloader is not installed: {BOOTLOADER_HEX} "
+                             "(apt-get install arduino-core-avr)")
+    return BOOTLOADER_HEX
+
+
 def harness_argv(p: SimPaths, baud: int | None = None, json_line: bool = True, link: str | None = None,
-                 no_sonar: bool = False, quantum_us: int | None = None, no_pace: bool = False) -> list[str]:
+                 no_sonar: bool = False, quantum_us: int | None = None, no_pace: bool = False,
+                 bootloader: bool = False) -> list[str]:
     argv = [str(p.harness)]
+    if bootloader:
+        argv.append(f"--bootloader={bootloader_hex()}")
     if baud:
         argv += ["--baud", str(int(baud))]
     if quantum_us:
