@@ -37,6 +37,7 @@ ENUM_SECTIONS = {  # spec section -> (class name, IntFlag?)
     "sonar_status": ("SonarStatus", False),
     "motor_modes": ("MotorMode", False),
     "reset_causes": ("ResetCause", True),
+    "status_flags": ("StatusFlag", True),
 }
 
 
@@ -103,6 +104,7 @@ class Message:
         self.doc = spec.get("doc", "")
         self.fields = spec.get("fields", [])
         self.list = spec.get("list")
+        self.actuation = bool(spec.get("actuation"))
         self.fixed_size = sum(field_size(f["type"]) for f in self.fields)
         self.item_size = sum(field_size(f["type"]) for f in self.list["fields"]) if self.list else 0
         self.max_items = self.list["max"] if self.list else 0
@@ -260,6 +262,9 @@ def gen_python(model: dict) -> str:
     for m in messages:
         out.append(f"    0x{m.id:02X}: {m.cls},")
     out += ["}", ""]
+    out.append("# Refused with SHUTDOWN while the firmware is in its shutdown state.")
+    names = ", ".join(f"MsgId.{m.name}" for m in messages if m.actuation)
+    out += [f"ACTUATION = frozenset({{{names}}})", ""]
     return "\n".join(out) + "\n"
 
 
@@ -298,6 +303,9 @@ def gen_cpp(model: dict) -> str:
     for m in messages:
         out.append(f"constexpr uint8_t {m.name} = 0x{m.id:02X};")
     out += ["}  // namespace MsgId", ""]
+    out.append("// Refused with SHUTDOWN while the firmware is in its shutdown state.")
+    test = " || ".join(f"id == MsgId::{m.name}" for m in messages if m.actuation)
+    out += ["inline bool is_actuation(uint8_t id) {", f"  return {test};", "}", ""]
     out += [
         "inline uint16_t get_u16(const uint8_t* p) { return (uint16_t)(p[0] | ((uint16_t)p[1] << 8)); }",
         "inline uint32_t get_u32(const uint8_t* p) {",

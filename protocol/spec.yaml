@@ -38,6 +38,12 @@ constants:
   SERVO_MAX_US: {value: 2500, doc: "longest servo pulse"}
   SERVO_CENTER_US: {value: 1500, doc: "servo centre pulse (no pulse is sent before a servo's first command; STOP holds)"}
   SONAR_MAX_MM: {value: 5000, doc: "largest distance the sonar reports"}
+  LINK_ERROR_INTERVAL_MS: {value: 100, doc: "the same ERROR code is sent at most this often, so line noise cannot flood the link"}
+  PID_DEFAULT_KP_MILLI: {value: 200, doc: "wheel PID kp until SET_PID (PWM per tick/s, 1/1000)"}
+  PID_DEFAULT_KI_MILLI: {value: 2000, doc: "wheel PID ki until SET_PID (PWM per tick, 1/1000)"}
+  PID_DEFAULT_KD_MILLI: {value: 0, doc: "wheel PID kd until SET_PID (PWM per tick/s², 1/1000)"}
+  PID_DEFAULT_PERIOD_MS: {value: 20, doc: "wheel PID and speed-sample period until SET_PID"}
+  PID_D_FILTER_MS: {value: 100, doc: "time constant of the first-order low-pass on the wheel PID's derivative (of the measured speed)"}
 
 # ACK result codes: the outcome of the command the ACK names.
 results:
@@ -74,6 +80,12 @@ sonar_status:
   TIMEOUT: {value: 2, text: "bus timed out (stuck sensor or bus)"}
   OUT_OF_RANGE: {value: 3, text: "reading outside 0..SONAR_MAX_MM"}
 
+# STATUS flags bits.
+status_flags:
+  DEADMAN_STOPPED: {value: 1, text: "the deadman stopped the motors; cleared by SET_MOTORS or HELLO"}
+  ACTUATING: {value: 2, text: "a motor setpoint is non-zero"}
+  SONAR_OK: {value: 4, text: "the latest sonar reading is valid"}
+
 motor_modes:
   PWM: {value: 0, text: "signed PWM -255..255"}
   TICKS: {value: 1, text: "target encoder ticks per second, MCU wheel PID"}
@@ -88,6 +100,7 @@ reset_causes:
   SOFT: {value: 128, text: "simulated reset (emulator)"}
 
 # Messages. Host->MCU ids are below 0x80, MCU->host ids at 0x80 and above.
+# `actuation: true`: refused with SHUTDOWN while the firmware is in its shutdown state.
 messages:
   HELLO:
     id: 0x01
@@ -104,6 +117,7 @@ messages:
   SET_MOTORS:
     id: 0x02
     dir: host
+    actuation: true
     doc: "Setpoint per motor channel, channel = list position. Idempotent."
     fields:
       - {name: mode, type: u8, enum: motor_modes}
@@ -123,9 +137,9 @@ messages:
     dir: host
     doc: "Wheel PID gains for TICKS mode (output in PWM per tick/s)."
     fields:
-      - {name: kp_milli, type: u16, unit: "1/1000"}
-      - {name: ki_milli, type: u16, unit: "1/1000"}
-      - {name: kd_milli, type: u16, unit: "1/1000"}
+      - {name: kp_milli, type: u16, unit: "1/1000", min: 0, max: 65535}
+      - {name: ki_milli, type: u16, unit: "1/1000", min: 0, max: 65535}
+      - {name: kd_milli, type: u16, unit: "1/1000", min: 0, max: 65535}
       - {name: period_ms, type: u8, unit: ms, min: 5, max: 100}
   RESET_ENCODERS:
     id: 0x05
@@ -136,6 +150,7 @@ messages:
   BUZZER:
     id: 0x06
     dir: host
+    actuation: true
     doc: "Beep pattern; repeat=0 silences. One-shot: executed once per sequence number."
     fields:
       - {name: freq_hz, type: u16, unit: Hz, min: 0, max: 20000}
@@ -145,6 +160,7 @@ messages:
   SET_RGB:
     id: 0x07
     dir: host
+    actuation: true
     doc: "Set RGB pixels on the board."
     list:
       name: pixels
@@ -157,6 +173,7 @@ messages:
   SET_SERVOS:
     id: 0x08
     dir: host
+    actuation: true
     doc: "Move servos to pulse widths over duration_ms (the MCU interpolates). One-shot."
     list:
       name: servos
@@ -168,6 +185,7 @@ messages:
   SONAR_RGB:
     id: 0x09
     dir: host
+    actuation: true
     doc: "The Hiwonder sonar's two RGB pixels: mode 0 steady, 1 breathing; cycle per channel in 100 ms units."
     fields:
       - {name: mode, type: u8, min: 0, max: 1}
@@ -249,7 +267,7 @@ messages:
       - {name: dropped, type: u16, doc: "frames out of sequence or refused"}
       - {name: deadman_trips, type: u16}
       - {name: shutdown_reason, type: u8, enum: shutdown_reasons}
-      - {name: flags, type: u8, doc: "bit0 deadman stopped, bit1 actuating, bit2 sonar ok"}
+      - {name: flags, type: u8, enum: status_flags, doc: "bit set"}
       - {name: loop_max_us, type: u16, unit: us, doc: "longest loop iteration since last STATUS"}
   PONG:
     id: 0x86

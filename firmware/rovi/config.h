@@ -25,16 +25,11 @@
 #define LINK_REPLY_ROOM (2 * rovi::MAX_WIRE_FRAME)
 // OK acks held back within one loop iteration (a telemetry frame's seq acks them instead).
 #define LINK_PENDING_ACKS 8
-// The same ERROR code is sent at most this often, so line noise cannot flood the link.
-#define LINK_ERROR_INTERVAL_MS 100
 // A loop iteration longer than this is reported with ERROR LOOP_OVERRUN.
 #define LOOP_OVERRUN_US 5000
 
-// ---- Motors and the wheel PID (TICKS mode). Defaults until SET_PID arrives.
-#define PID_DEFAULT_KP_MILLI 200
-#define PID_DEFAULT_KI_MILLI 2000
-#define PID_DEFAULT_KD_MILLI 0
-#define PID_DEFAULT_PERIOD_MS 20
+// ---- Motors and the wheel PID (TICKS mode): defaults until SET_PID arrives, the derivative's
+// filter and the ERROR rate limit come from protocol/spec.yaml (messages.h).
 
 // ---- Servos (Timer5, prescaler 8: 0.5 us per tick).
 #define SERVO_FRAME_US 20000

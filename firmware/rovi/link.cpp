@@ -204,11 +204,6 @@ uint8_t on_sonar_rgb(const uint8_t* p, uint8_t len) {
   return Result::OK;
 }
 
-bool is_actuation(uint8_t id) {
-  return id == MsgId::SET_MOTORS || id == MsgId::BUZZER || id == MsgId::SET_SERVOS || id == MsgId::SET_RGB ||
-         id == MsgId::SONAR_RGB;
-}
-
 void send_pong(const uint8_t* p, uint8_t len) {
   Ping ping;
   ping.decode(p, len);
@@ -323,8 +318,9 @@ bool send_telemetry(uint8_t which, uint32_t now) {
   m.shutdown_reason = st.shutdown;
   uint32_t t;
   uint16_t mm;
-  m.flags = (uint8_t)((st.deadman_stopped ? 1 : 0) | (motors_active() ? 2 : 0) |
-                      (sonar_latest(&t, &mm) == SonarStatus::OK ? 4 : 0));
+  m.flags = (uint8_t)((st.deadman_stopped ? StatusFlag::DEADMAN_STOPPED : 0) |
+                      (motors_active() ? StatusFlag::ACTUATING : 0) |
+                      (sonar_latest(&t, &mm) == SonarStatus::OK ? StatusFlag::SONAR_OK : 0));
   m.loop_max_us = st.loop_max_us;
   if (!send_msg(m)) return false;
   st.loop_max_us = 0;

@@ -8,7 +8,7 @@
 namespace rovi {
 
 constexpr uint8_t PROTOCOL_VERSION = 1;
-constexpr uint32_t SCHEMA_HASH = 0x545CA946UL;
+constexpr uint32_t SCHEMA_HASH = 0x2ED6F95AUL;
 
 constexpr uint16_t MAX_PAYLOAD = 58;  // largest payload in bytes; id+seq+payload+crc fits 62, wire frame 64
 constexpr uint16_t MAX_FRAME = 62;  // decoded frame bytes: id, seq, payload, crc16
@@ -34,6 +34,12 @@ constexpr uint16_t SERVO_MIN_US = 500;  // shortest servo pulse
 constexpr uint16_t SERVO_MAX_US = 2500;  // longest servo pulse
 constexpr uint16_t SERVO_CENTER_US = 1500;  // servo centre pulse (no pulse is sent before a servo's first command; STOP holds)
 constexpr uint16_t SONAR_MAX_MM = 5000;  // largest distance the sonar reports
+constexpr uint16_t LINK_ERROR_INTERVAL_MS = 100;  // the same ERROR code is sent at most this often, so line noise cannot flood the link
+constexpr uint16_t PID_DEFAULT_KP_MILLI = 200;  // wheel PID kp until SET_PID (PWM per tick/s, 1/1000)
+constexpr uint16_t PID_DEFAULT_KI_MILLI = 2000;  // wheel PID ki until SET_PID (PWM per tick, 1/1000)
+constexpr uint16_t PID_DEFAULT_KD_MILLI = 0;  // wheel PID kd until SET_PID (PWM per tick/s², 1/1000)
+constexpr uint16_t PID_DEFAULT_PERIOD_MS = 20;  // wheel PID and speed-sample period until SET_PID
+constexpr uint16_t PID_D_FILTER_MS = 100;  // time constant of the first-order low-pass on the wheel PID's derivative (of the measured speed)
 
 namespace Result {
 constexpr uint8_t OK = 0;  // ok
@@ -84,6 +90,12 @@ constexpr uint8_t JTAG = 16;  // JTAG reset
 constexpr uint8_t SOFT = 128;  // simulated reset (emulator)
 }  // namespace ResetCause
 
+namespace StatusFlag {
+constexpr uint8_t DEADMAN_STOPPED = 1;  // the deadman stopped the motors; cleared by SET_MOTORS or HELLO
+constexpr uint8_t ACTUATING = 2;  // a motor setpoint is non-zero
+constexpr uint8_t SONAR_OK = 4;  // the latest sonar reading is valid
+}  // namespace StatusFlag
+
 namespace MsgId {
 constexpr uint8_t HELLO = 0x01;
 constexpr uint8_t SET_MOTORS = 0x02;
@@ -103,6 +115,11 @@ constexpr uint8_t STATUS = 0x85;
 constexpr uint8_t PONG = 0x86;
 constexpr uint8_t ERROR = 0x87;
 }  // namespace MsgId
+
+// Refused with SHUTDOWN while the firmware is in its shutdown state.
+inline bool is_actuation(uint8_t id) {
+  return id == MsgId::SET_MOTORS || id == MsgId::BUZZER || id == MsgId::SET_RGB || id == MsgId::SET_SERVOS || id == MsgId::SONAR_RGB;
+}
 
 inline uint16_t get_u16(const uint8_t* p) { return (uint16_t)(p[0] | ((uint16_t)p[1] << 8)); }
 inline uint32_t get_u32(const uint8_t* p) {
@@ -272,6 +289,12 @@ struct SetPid {
   static constexpr uint8_t ITEM_SIZE = 0;
   static constexpr uint8_t MAX_ITEMS = 0;
   static constexpr uint8_t MAX_SIZE = 7;
+  static constexpr int32_t KP_MILLI_MIN = 0;
+  static constexpr int32_t KP_MILLI_MAX = 65535;
+  static constexpr int32_t KI_MILLI_MIN = 0;
+  static constexpr int32_t KI_MILLI_MAX = 65535;
+  static constexpr int32_t KD_MILLI_MIN = 0;
+  static constexpr int32_t KD_MILLI_MAX = 65535;
   static constexpr int32_t PERIOD_MS_MIN = 5;
   static constexpr int32_t PERIOD_MS_MAX = 100;
   uint16_t kp_milli;

@@ -12,11 +12,13 @@ static uint8_t mode = rovi::MotorMode::PWM;
 static int16_t setpoint[MOTOR_COUNT];
 static int16_t output[MOTOR_COUNT];
 static float integral[MOTOR_COUNT];
-static float prev_error[MOTOR_COUNT];
-static float kp = PID_DEFAULT_KP_MILLI / 1000.0f;
-static float ki = PID_DEFAULT_KI_MILLI / 1000.0f;
-static float kd = PID_DEFAULT_KD_MILLI / 1000.0f;
-static uint8_t period_ms = PID_DEFAULT_PERIOD_MS;
+static int16_t prev_measured[MOTOR_COUNT];
+static float d_filtered[MOTOR_COUNT];
+static bool primed[MOTOR_COUNT];
+static float kp = rovi::PID_DEFAULT_KP_MILLI / 1000.0f;
+static float ki = rovi::PID_DEFAULT_KI_MILLI / 1000.0f;
+static float kd = rovi::PID_DEFAULT_KD_MILLI / 1000.0f;
+static uint8_t period_ms = rovi::PID_DEFAULT_PERIOD_MS;
 static uint32_t next_ms;
 
 static void write_bridge(uint8_t ch, int16_t pwm) {
@@ -30,7 +32,8 @@ static void write_bridge(uint8_t ch, int16_t pwm) {
 
 static void reset_pid(uint8_t ch) {
   integral[ch] = 0;
-  prev_error[ch] = 0;
+  d_filtered[ch] = 0;
+  primed[ch] = false;
 }
 
 void motors_begin() {
@@ -82,6 +85,10 @@ void motors_set_pid(uint16_t kp_milli, uint16_t ki_milli, uint16_t kd_milli, uin
   for (uint8_t ch = 0; ch < MOTOR_COUNT; ch++) reset_pid(ch);
 }
 
+// The discrete law the emulator mirrors (daemon/rovi/link/emucore.py, wheel_pid_step): P and I on
+// the error, D on the measurement through a first-order low-pass of PID_D_FILTER_MS. The speed is
+// a count difference over one period, quantised to 1/period ticks/s, so a raw derivative jumps by
+// a whole quantum per period (bang-bang output); on the measurement a setpoint step kicks nothing.
 static int16_t pid_step(uint8_t ch, int16_t measured, float dt) {
   float error = (float)setpoint[ch] - (float)measured;
   float p = kp * error;
@@ -92,9 +99,14 @@ static int16_t pid_step(uint8_t ch, int16_t measured, float dt) {
     if (integral[ch] > limit) integral[ch] = limit;
     if (integral[ch] < -limit) integral[ch] = -limit;
   }
-  float d = kd * (error - prev_error[ch]) / dt;
-  prev_error[ch] = error;
-  float out = p + ki * integral[ch] + d;
+  if (!primed[ch]) {
+    prev_measured[ch] = measured;
+    primed[ch] = true;
+  }
+  float raw = -((float)measured - (float)prev_measured[ch]) / dt;
+  prev_measured[ch] = measured;
+  d_filtered[ch] += (raw - d_filtered[ch]) * dt / (rovi::PID_D_FILTER_MS / 1000.0f + dt);
+  float out = p + ki * integral[ch] + kd * d_filtered[ch];
   if (out > rovi::PWM_MAX) out = rovi::PWM_MAX;
   if (out < -(float)rovi::PWM_MAX) out = -(float)rovi::PWM_MAX;
   return (int16_t)out;

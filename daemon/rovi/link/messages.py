@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0x545CA946
+SCHEMA_HASH = 0x2ED6F95A
 
 MAX_PAYLOAD = 58  # largest payload in bytes; id+seq+payload+crc fits 62, wire frame 64
 MAX_FRAME = 62  # decoded frame bytes: id, seq, payload, crc16
@@ -34,6 +34,12 @@ SERVO_MIN_US = 500  # shortest servo pulse
 SERVO_MAX_US = 2500  # longest servo pulse
 SERVO_CENTER_US = 1500  # servo centre pulse (no pulse is sent before a servo's first command; STOP holds)
 SONAR_MAX_MM = 5000  # largest distance the sonar reports
+LINK_ERROR_INTERVAL_MS = 100  # the same ERROR code is sent at most this often, so line noise cannot flood the link
+PID_DEFAULT_KP_MILLI = 200  # wheel PID kp until SET_PID (PWM per tick/s, 1/1000)
+PID_DEFAULT_KI_MILLI = 2000  # wheel PID ki until SET_PID (PWM per tick, 1/1000)
+PID_DEFAULT_KD_MILLI = 0  # wheel PID kd until SET_PID (PWM per tick/s², 1/1000)
+PID_DEFAULT_PERIOD_MS = 20  # wheel PID and speed-sample period until SET_PID
+PID_D_FILTER_MS = 100  # time constant of the first-order low-pass on the wheel PID's derivative (of the measured speed)
 
 
 class Result(enum.IntEnum):
@@ -131,6 +137,18 @@ RESETCAUSE_TEXT = {
     8: 'watchdog reset',
     16: 'JTAG reset',
     128: 'simulated reset (emulator)',
+}
+
+
+class StatusFlag(enum.IntFlag):
+    DEADMAN_STOPPED = 1
+    ACTUATING = 2
+    SONAR_OK = 4
+
+STATUSFLAG_TEXT = {
+    1: 'the deadman stopped the motors; cleared by SET_MOTORS or HELLO',
+    2: 'a motor setpoint is non-zero',
+    4: 'the latest sonar reading is valid',
 }
 
 
@@ -287,7 +305,7 @@ class SetPid:
     MAX_ITEMS: ClassVar[int] = 0
     LIST_FIELD: ClassVar[str] = ''
     _FMT: ClassVar[struct.Struct] = struct.Struct('<HHHB')
-    LIMITS: ClassVar[dict] = {'period_ms': (5, 100)}
+    LIMITS: ClassVar[dict] = {'kp_milli': (0, 65535), 'ki_milli': (0, 65535), 'kd_milli': (0, 65535), 'period_ms': (5, 100)}
 
     kp_milli: int = 0
     ki_milli: int = 0
@@ -765,4 +783,7 @@ MESSAGES = {
     0x86: Pong,
     0x87: Error,
 }
+
+# Refused with SHUTDOWN while the firmware is in its shutdown state.
+ACTUATION = frozenset({MsgId.SET_MOTORS, MsgId.BUZZER, MsgId.SET_RGB, MsgId.SET_SERVOS, MsgId.SONAR_RGB})
 
