@@ -11,12 +11,12 @@
 // interrupts disabled.
 #include <Arduino.h>
 #include <avr/wdt.h>
+#include "board.h"
 #include "config.h"
 #include "safety.h"
 
 #define WDT_MARKER 0x57444F47UL  // "WDOG"
-// Timer3 in the core's 8-bit phase-correct PWM at F_CPU/64 overflows every 510 * 64 cycles.
-#define TIMER3_OVF_PER_S (F_CPU / 64 / 510)
+// TIMER3_OVF_PER_S: board.h, which also keeps every sketch file off Timer3's prescaler.
 #define MARK_TICKS ((uint8_t)((uint32_t)WATCHDOG_MARK_MS * TIMER3_OVF_PER_S / 1000))
 static_assert((uint32_t)WATCHDOG_MARK_MS * TIMER3_OVF_PER_S / 1000 < 255, "stall count fits a byte");
 
