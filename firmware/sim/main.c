@@ -20,6 +20,7 @@
 #include "avr_extint.h"
 #include "avr_timer.h"
 #include "link.h"
+#include "mega.h"
 #include "robot.h"
 #include "sim_elf.h"
 #include "sonar.h"
@@ -28,6 +29,8 @@
 static struct {
     avr_t *avr;
     link_t link;
+    mega_t mega;             // bootloader, DTR auto-reset, USB power
+    const char *link_path;   // --link
     robot_t robot;
     sonar_t sonar;
     void (*core_reset)(avr_t *avr);
@@ -87,6 +90,18 @@ static void timers_phase_correct_as_fast(avr_t *avr) {
     }
 }
 
+static void (*extint_reset)(avr_io_t *io);
+
+static void extint_edge_only(avr_t *avr) {
+    for (uint8_t i = 0; i < 8; i++)
+        avr_extint_set_strict_lvl_trig(avr, i, 0);
+}
+
+static void extint_reset_edge_only(avr_io_t *io) {
+    extint_reset(io);
+    extint_edge_only(io->avr);
+}
+
 static void unpatch_hang(void) {
     if (!g.hang_armed)
         return;
@@ -98,6 +113,7 @@ static void unpatch_hang(void) {
 static void reset_hook(avr_t *avr) {
     if (g.core_reset)
         g.core_reset(avr);
+    mega_note_reset(&g.mega);
     if (!g.booted)
         return;
     g.resets++;
@@ -187,17 +203,13 @@ static void reply_state(void) {
     robot_state_json(&g.robot, &b);
     jb_printf(&b, ", ");
     sonar_state_json(&g.sonar, &b);
+    jb_printf(&b, ", ");
+    mega_state_json(&g.mega, &b);
     jb_printf(&b, ", \"resets\": %u, \"last_reset_ms\": %.3f, \"hang\": %s, \"lag_max_ms\": %.3f, ", g.resets,
               g.resets ? cycles_ms(g.last_reset_cycle) : 0.0, g.hang_armed ? "true" : "false", g.lag_max_ms);
     link_state_json(&g.link, &b);
     jb_printf(&b, "}\n");
     fputs(b.data, g.out);
-}
-
-static void external_reset(void) {
-    avr_reset(g.avr);
-    // What the RESET pin does to MCUSR (avr_reset clears the I/O space).
-    avr_regbit_set(g.avr, g.avr->reset_flags.extrf);
 }
 
 static void handle_command(const char *line) {
@@ -258,8 +270,20 @@ static void handle_command(const char *line) {
         }
         fprintf(g.out, "{\"ok\": true, \"pc\": %u, \"t_ms\": %.3f}\n", g.hang_pc, cycles_ms(g.avr->cycle));
     } else if (!strcmp(cmd, "reset")) {
-        external_reset();
+        mega_external_reset(&g.mega);
         fprintf(g.out, "{\"ok\": true, \"t_ms\": %.3f}\n", cycles_ms(g.avr->cycle));
+    } else if (!strcmp(cmd, "replug")) {
+        double off_ms = 500;
+        if (json_double(line, "off_ms", &off_ms) && (off_ms < 0 || off_ms > 60000)) {
+            reply_error("off_ms must be 0..60000%s", "");
+            return;
+        }
+        if (g.mega.unplugged) {
+            reply_error("already unplugged%s", "");
+            return;
+        }
+        mega_unplug(&g.mega, off_ms);
+        fprintf(g.out, "{\"ok\": true, \"t_ms\": %.3f, \"off_ms\": %g}\n", cycles_ms(g.avr->cycle), off_ms);
     } else if (!strcmp(cmd, "silent")) {
         bool on = true;
         json_bool(line, "on", &on);
@@ -332,6 +356,24 @@ static void read_commands(void) {
     }
 }
 
+static bool link_is_ours(const char *path, const char *pty);
+
+// After a replug the pty has a new name: point --link at it, as udev re-creates /dev/rovi-mcu.
+static void relink(void) {
+    if (!g.link_path)
+        return;
+    struct stat st;
+    if (lstat(g.link_path, &st) == 0 && !link_is_ours(g.link_path, NULL))
+        return;  // someone else's file now: never replace it
+    char tmp[4200];
+    snprintf(tmp, sizeof tmp, "%s.%d.tmp", g.link_path, (int)getpid());
+    unlink(tmp);
+    if (symlink(g.link.path, tmp) < 0 || rename(tmp, g.link_path) < 0) {
+        perror("rovi-sim: replug: --link");
+        unlink(tmp);
+    }
+}
+
 // ---- pacing: simulated time follows the wall clock ----
 
 static int64_t wall_ns(void) {
@@ -372,6 +414,9 @@ static void pace(void) {
 }
 
 static void service(void) {
+    mega_poll(&g.mega);
+    if (mega_replug_due(&g.mega))
+        relink();
     if (g.reset_seen) {
         g.reset_seen = false;
         g.link.rx_timer = false;  // avr_reset() dropped every cycle timer
@@ -403,6 +448,9 @@ static void usage(const char *argv0) {
             "  --quantum-us N pacing and I/O period in simulated microseconds (default 250)\n"
             "  --no-pace      run as fast as possible instead of at wall-clock speed\n"
             "  --link PATH    also make PATH a symlink to the pty\n"
+            "  --bootloader[=HEX] the Mega's stk500v2 bootloader in the boot section, BOOTRST set, and\n"
+            "                 the auto-reset circuit: opening the pty resets the board (default HEX:\n"
+            "                 " BOOTLOADER_HEX ")\n"
             "  --plain        first line is the pty path instead of the JSON object\n",
             argv0);
 }
@@ -413,11 +461,12 @@ int main(int argc, char **argv) {
         {"no-pace", no_argument, NULL, 'n'},        {"sonar-mm", required_argument, NULL, 'm'},
         {"no-sonar", no_argument, NULL, 's'},       {"help", no_argument, NULL, 'h'},
         {"link", required_argument, NULL, 'l'},     {"plain", no_argument, NULL, 'p'},
+        {"bootloader", optional_argument, NULL, 'B'},
         {NULL, 0, NULL, 0},
     };
     long baud = 0, quantum_us = 250, sonar_mm = 1000;
     bool pace_on = true, sonar_present = true, plain = false;
-    const char *link_path = NULL;
+    const char *link_path = NULL, *bootloader = NULL;
     int c;
     while ((c = getopt_long(argc, argv, "h", opts, NULL)) != -1) {
         switch (c) {
@@ -428,6 +477,7 @@ int main(int argc, char **argv) {
         case 's': sonar_present = false; break;
         case 'l': link_path = optarg; break;
         case 'p': plain = true; break;
+        case 'B': bootloader = optarg ? optarg : BOOTLOADER_HEX; break;
         default: usage(argv[0]); return c == 'h' ? 0 : 2;
         }
     }
@@ -460,8 +510,18 @@ int main(int argc, char **argv) {
     // simavr re-polls every low-level-triggered INT pin on a timer (an ioctl each time),
     // even while that INT is masked; that polling cost more than the CPU itself. The
     // firmware's encoder INTs are edge triggered, so the repeat is never needed.
-    for (uint8_t i = 0; i < 8; i++)
-        avr_extint_set_strict_lvl_trig(g.avr, i, 0);
+    // The extint's own reset turns the polling back on, and while EICRA is 0 (the bootloader,
+    // early boot) every INT pin counts as level triggered: that made the bootloader run 14x
+    // slower than the firmware. So switch it off again after every reset.
+    for (avr_io_t *io = g.avr->io_port; io; io = io->next) {
+        if (!strcmp(io->kind, "extint")) {
+            extint_reset = io->reset;
+            io->reset = extint_reset_edge_only;
+        }
+    }
+    extint_edge_only(g.avr);
+    if (bootloader && mega_load_bootloader(&g.mega, g.avr, bootloader) < 0)
+        return 2;
     g.core_reset = g.avr->reset;
     g.avr->reset = reset_hook;
 
@@ -469,6 +529,11 @@ int main(int argc, char **argv) {
         perror("rovi-sim: openpty");
         return 1;
     }
+    // A board with the bootloader is the whole board: opening the port resets it (DTR).
+    mega_init(&g.mega, g.avr, &g.link, bootloader != NULL);
+    mega_watch(&g.mega);
+    if (bootloader)
+        mega_power_on(&g.mega);  // so the first boot, too, runs the bootloader with PORF
     robot_init(&g.robot, g.avr);
     sonar_init(&g.sonar, g.avr, SONAR_I2C_ADDRESS);
     g.sonar.present = sonar_present;
@@ -502,11 +567,12 @@ int main(int argc, char **argv) {
     else
         fprintf(g.out,
                 "{\"pty\": \"%s\", \"pid\": %d, \"backend\": \"simavr\", \"baud\": %ld, \"throttled\": %s, "
-                "\"link\": %s%s%s}\n",
+                "\"link\": %s%s%s, \"bootloader\": %s}\n",
                 g.link.path, (int)getpid(), baud ? baud : 1000000L, baud ? "true" : "false", link_path ? "\"" : "",
-                link_path ? link_path : "null", link_path ? "\"" : "");
+                link_path ? link_path : "null", link_path ? "\"" : "", bootloader ? "true" : "false");
     fflush(g.out);
 
+    g.link_path = link_path;
     g.booted = true;
     g.quantum = (uint64_t)quantum_us * CYCLES_PER_US;
     g.pace = pace_on;
@@ -515,7 +581,10 @@ int main(int argc, char **argv) {
     uint64_t next = g.avr->cycle + g.quantum;
     int state = cpu_Running;
     while (!stop_requested) {
-        state = avr_run(g.avr);
+        if (g.mega.unplugged)
+            g.avr->cycle += g.quantum;  // no power: time passes, the MCU does nothing
+        else
+            state = avr_run(g.avr);
         if (state == cpu_Done || state == cpu_Crashed)
             break;
         if (g.avr->cycle >= next) {
