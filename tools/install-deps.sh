@@ -10,6 +10,7 @@ APT_PACKAGES=(
   gcc-avr avr-libc arduino-core-avr arduino-mk avrdude
   simavr libsimavr-dev libsimavrparts1 libelf-dev
   clang libclang-rt-14-dev
+  chromium  # the web console's browser tests (Playwright drives /usr/bin/chromium)
   systemd
 )
 
