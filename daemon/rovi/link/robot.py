@@ -12,6 +12,7 @@ firmware checks them again and refuses out-of-range commands as a whole.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterable, Sequence
 
 from rovi.errors import FirmwareShutdown
@@ -41,6 +42,9 @@ class Robot:
     def __init__(self, session: Session, backend=None):
         self.session = session
         self._backend = backend  # an emulator or simulator this robot started and must stop
+        self._motors: tuple[m.SetMotors, float] | None = None  # the setpoint to refresh, and when it was set
+        session.add_keepalive(self._refresh_motors)
+        session.add_listener(self._on_link_event)
 
     # ---------------------------------------------------------------- state
 
@@ -88,10 +92,15 @@ class Robot:
             if abs(v) > limit:
                 raise ValueError(f"SET_MOTORS: channel {i} value {v} outside -{limit}..{limit}")
         self._refuse_in_shutdown()
-        return self.session.send(m.SetMotors(mode=int(mode), values=values))
+        msg = m.SetMotors(mode=int(mode), values=values)
+        seq = self.session.send(msg)
+        if seq is not None:
+            self._motors = (msg, time.monotonic())
+        return seq
 
     def stop(self, latch: bool = False, timeout: float = 0.2) -> bool:
         """Motors to 0, buzzer off (always accepted). True once the MCU acked it."""
+        self._motors = None
         return self.session.stop(latch=latch, timeout=timeout)
 
     def beep(self, freq_hz: int = 1900, on_ms: int = 200, off_ms: int = 10, repeat: int = 1) -> int | None:
@@ -150,6 +159,23 @@ class Robot:
 
     # ---------------------------------------------------------------- internals
 
+    def _refresh_motors(self, now: float) -> m.SetMotors | None:
+        """The session's keepalive: repeat the last non-zero setpoint, but only one the application
+        renewed within the link timeout, so a stalled application lets the firmware's deadman stop
+        the robot."""
+        held = self._motors
+        if held is None:
+            return None
+        msg, at = held
+        if now - at <= self.session.hello.link_timeout_ms / 1000 and any(msg.values):
+            return msg
+        self._motors = None
+        return None
+
+    def _on_link_event(self, event: str, detail: str) -> None:
+        if event == "link_down":
+            self._motors = None  # the deadman stopped the motors; nothing to refresh after a reconnect
+
     def _send(self, msg) -> int | None:
         _check_limits(msg)
         if isinstance(msg, (m.Buzzer, m.SetRgb, m.SetServos, m.SonarRgb)):
@@ -164,8 +190,13 @@ class Robot:
 
 def open_robot(port: str, baud: int | None = None, link_timeout_ms: int = m.LINK_TIMEOUT_MS,
                encoder_period_ms: int = 20, sonar_period_ms: int = 50, status_period_ms: int = 500,
-               handshake_timeout_s: float = m.HANDSHAKE_TIMEOUT_MS / 1000, reconnect: bool = True) -> Robot:
-    """Connect and handshake. ``port`` is a device, a pyserial URL, ``emulator`` or ``simavr``."""
+               handshake_timeout_s: float = m.HANDSHAKE_TIMEOUT_MS / 1000, reconnect: bool = True,
+               boot: str = "auto", bootloader: bool = False) -> Robot:
+    """Connect and handshake. ``port`` is a device, a pyserial URL, ``emulator`` or ``simavr``.
+
+    ``boot``: see Session (``auto`` waits for the board to boot on a real tty only).
+    ``bootloader``: with ``simavr``, run the Mega's bootloader and auto-reset circuit too (then
+    ``auto`` waits, as on the real board)."""
     backend = None
     url = port
     if port == EMULATOR:
@@ -176,11 +207,13 @@ def open_robot(port: str, baud: int | None = None, link_timeout_ms: int = m.LINK
     elif port == SIMAVR:
         from rovi.link.control import BackendProcess
 
-        backend = BackendProcess.start(SIMAVR, baud=baud)
+        backend = BackendProcess.start(SIMAVR, baud=baud, args=["--bootloader"] if bootloader else None)
         url = backend.pty
+        if bootloader and boot == "auto":
+            boot = "wait"
     session = Session(url, baud=baud, link_timeout_ms=link_timeout_ms, encoder_period_ms=encoder_period_ms,
                       sonar_period_ms=sonar_period_ms, status_period_ms=status_period_ms,
-                      handshake_timeout_s=handshake_timeout_s, reconnect=reconnect)
+                      handshake_timeout_s=handshake_timeout_s, reconnect=reconnect, boot=boot)
     try:
         session.connect()
     except BaseException:

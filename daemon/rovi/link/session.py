@@ -1,9 +1,12 @@
-"""The host side of a link session: handshake, sequence numbers, acks, retransmission, keepalive.
+"""The host side of a link session: the I/O thread over the protocol's cores.
 
-One I/O thread owns reading; writers (callers and the I/O thread) share a lock. The rules are in
-protocol/PROTOCOL.md: every MCU frame's seq is a cumulative ack; unacked frames are resent
-go-back-N after an RFC 6298 timeout; an unsolicited IDENTIFY means the MCU reset and the
-session handshakes again by itself; a vanished port is reopened until it returns.
+One I/O thread owns reading; writers (callers and the I/O thread) share a lock. The rules live
+in cores that take the clock as an argument and do no I/O: the send window and retransmit timer
+(rovi.link.window) and the HELLO schedule (rovi.link.handshake, silent while a board behind a
+real tty boots through its bootloader). What stays here: an unsolicited IDENTIFY means the MCU
+reset and the session handshakes again by itself; a vanished port is reopened until it returns;
+when nothing went out for KEEPALIVE_MS the keepalive hook (the robot's motor refresh) or a PING
+proves the host is alive.
 """
 
 from __future__ import annotations
@@ -17,7 +20,9 @@ from dataclasses import dataclass, field
 from rovi.errors import LinkClosed, LinkError, LinkTimeout, SchemaMismatch
 from rovi.link import messages as m
 from rovi.link.framing import OVERHEAD, DecoderStats, Frame, FrameDecoder, encode_frame
+from rovi.link.handshake import SEND, TIMEOUT, Handshake
 from rovi.link.transport import Transport
+from rovi.link.window import FAILED, RETRANSMIT, SendWindow, seq_before  # noqa: F401 (seq_before: API)
 
 log = logging.getLogger("rovi.link")
 
@@ -25,11 +30,7 @@ UP, CONNECTING, DOWN = "up", "connecting", "down"
 IDLE_PING_S = 0.5  # when nothing else goes out, a PING this often proves the MCU is still there
 REOPEN_S = 0.5  # between attempts to reopen a vanished port
 WINDOW_WAIT_MAX_S = 10.0  # longer than MAX_RETRIES retransmits at RTO_MAX_MS
-
-
-def seq_before(a: int, b: int) -> bool:
-    """True when sequence a comes before b (modulo 256, half-window rule)."""
-    return 0 < ((b - a) & 0xFF) <= 128
+BOOT_MODES = ("auto", "wait", "immediate")  # link.boot: when HELLO may go out after opening the port
 
 
 @dataclass(slots=True)
@@ -59,40 +60,6 @@ class LinkStats:
     decoder: DecoderStats = field(default_factory=DecoderStats)
 
 
-@dataclass(slots=True)
-class _Pending:
-    seq: int
-    msg: object
-    wire: bytes
-    first_sent: float
-    last_sent: float
-    retries: int = 0
-
-
-class _Rto:
-    """RFC 6298 retransmission timer with this protocol's floor and ceiling (seconds)."""
-
-    def __init__(self):
-        self.srtt: float | None = None
-        self.rttvar = 0.0
-        self.rto = m.RTO_INITIAL_MS / 1000
-
-    def sample(self, rtt: float) -> None:
-        if self.srtt is None:
-            self.srtt, self.rttvar = rtt, rtt / 2
-        else:
-            self.rttvar = 0.75 * self.rttvar + 0.25 * abs(self.srtt - rtt)
-            self.srtt = 0.875 * self.srtt + 0.125 * rtt
-        self.rto = self._clamp(self.srtt + 4 * self.rttvar)
-
-    def backoff(self) -> None:
-        self.rto = self._clamp(self.rto * 2)
-
-    @staticmethod
-    def _clamp(value: float) -> float:
-        return min(max(value, m.RTO_MIN_MS / 1000), m.RTO_MAX_MS / 1000)
-
-
 class Session:
     def __init__(
         self,
@@ -104,12 +71,19 @@ class Session:
         status_period_ms: int = 500,
         handshake_timeout_s: float = m.HANDSHAKE_TIMEOUT_MS / 1000,
         reconnect: bool = True,
+        boot: str = "auto",
     ):
+        """``boot``: ``wait`` stays silent after opening until the board has booted (a real tty,
+        whose open resets the board into its bootloader); ``immediate`` says HELLO at once (a pty,
+        the emulator, a socket); ``auto`` picks by the port (Transport.resets_on_open)."""
         if not m.LINK_TIMEOUT_MIN_MS <= link_timeout_ms <= m.LINK_TIMEOUT_MAX_MS:
             raise ValueError(
                 f"link_timeout_ms {link_timeout_ms} outside {m.LINK_TIMEOUT_MIN_MS}..{m.LINK_TIMEOUT_MAX_MS}"
             )
+        if boot not in BOOT_MODES:
+            raise ValueError(f"boot {boot!r}: one of {', '.join(BOOT_MODES)}")
         self.transport = Transport(url, baud)
+        self.boot = boot
         self.hello = m.Hello(
             protocol_version=m.PROTOCOL_VERSION,
             schema_hash=m.SCHEMA_HASH,
@@ -130,21 +104,16 @@ class Session:
         self.stats.decoder = self._decoder.stats
         self._lock = threading.RLock()
         self._acked = threading.Condition(self._lock)
-        self._pending: list[_Pending] = []
+        self._window = SendWindow()
         self._results: dict[int, int] = {}
         self._pongs: dict[int, float] = {}
-        self._seq = 0
-        self._rto = _Rto()
         self._hello_seq = 0
-        self._hello_sent = 0.0
-        self._handshake_deadline: float | None = None
+        self._hello = Handshake(wait_for_boot=False)
         self._handshake_done = threading.Event()
         self._handshake_error: LinkError | None = None
         self._last_tx = 0.0
         self._last_rx = 0.0
-        self._last_motors: m.SetMotors | None = None
-        self._motors_set_at = 0.0
-        self._last_fast_retransmit = 0.0
+        self._keepalives: list[Callable[[float], object | None]] = []
         self._next_reopen = 0.0
         self._listeners: list[Callable[[str, str], None]] = []
         self._running = False
@@ -165,14 +134,30 @@ class Session:
         """fn(frame, t) for every valid MCU frame (used by benchmarks and `rovi link watch`)."""
         self._frame_hooks.append(fn)
 
+    def add_keepalive(self, fn: Callable[[float], object | None]) -> None:
+        """fn(now) -> a message to send (non-blocking) when nothing went out for KEEPALIVE_MS, or
+        None; called on the I/O thread with the session's lock held. With none, a PING goes out
+        every IDLE_PING_S."""
+        self._keepalives.append(fn)
+
+    @property
+    def waits_for_boot(self) -> bool:
+        """True when HELLO waits for the board to boot after the port is opened (see ``boot``)."""
+        return self.boot == "wait" or (self.boot == "auto" and self.transport.resets_on_open)
+
+    @property
+    def _pending(self):
+        return self._window.pending
+
     def connect(self) -> m.Identify:
         """Open the port and handshake; raise LinkTimeout, SchemaMismatch or LinkError."""
         self.transport.open()
+        self._hello = Handshake(wait_for_boot=self.waits_for_boot)
         self._running = True
         self._thread = threading.Thread(target=self._io_loop, name="rovi-link", daemon=True)
         self._thread.start()
         try:
-            return self._handshake(self.handshake_timeout_s)
+            return self._handshake(self.handshake_timeout_s, after_open=True)
         except LinkError:
             self.close(send_stop=False)
             raise
@@ -199,12 +184,9 @@ class Session:
             size = len(payload) + OVERHEAD
             if not isinstance(msg, m.Stop) and not self._window_open(size, block):
                 return None
-            seq = self._next_seq()
+            seq = self._window.next_seq()
             wire = encode_frame(msg, seq, payload)
-            now = time.monotonic()
-            self._pending.append(_Pending(seq, msg, wire, now, now))
-            if isinstance(msg, m.SetMotors) and block:
-                self._last_motors, self._motors_set_at = msg, now
+            self._window.sent(seq, msg, wire, time.monotonic())
             self._results.pop(seq, None)
             self._write(wire)
             return seq
@@ -216,7 +198,7 @@ class Session:
             while True:
                 if seq in self._results:
                     return self._results[seq]
-                if not any(p.seq == seq for p in self._pending) and self.state == UP:
+                if not self._window.is_pending(seq) and self.state == UP:
                     return self._results.get(seq, m.Result.OK)
                 left = deadline - time.monotonic()
                 if left <= 0 or self.state != UP:
@@ -227,8 +209,6 @@ class Session:
         seq = self.send(m.Stop(latch=int(latch)))
         if seq is None:
             return False
-        with self._lock:
-            self._last_motors = None
         acked = self.wait_acked(seq, timeout) is not None
         if acked and latch:
             self._note_shutdown(m.ShutdownReason.HOST_ESTOP)
@@ -238,13 +218,13 @@ class Session:
         """Send HELLO again (clears a latched shutdown on the MCU) and wait until the link is up."""
         return self._handshake(self.handshake_timeout_s if timeout is None else timeout)
 
-    def _handshake(self, timeout: float) -> m.Identify:
+    def _handshake(self, timeout: float, after_open: bool = False) -> m.Identify:
         """HELLO until IDENTIFY or timeout (the I/O thread runs the retries and the deadline)."""
         with self._lock:
             self._handshake_done.clear()
             self._handshake_error = None
             self._handshake_timeout_s = timeout
-            self._begin_handshake(deadline=time.monotonic() + timeout)
+            self._begin_handshake(deadline=time.monotonic() + timeout, after_open=after_open)
         if not self._handshake_done.wait(timeout + 1.0):
             self._handshake_error = self._handshake_error or self._no_identify()
         if self._handshake_error is not None:
@@ -252,7 +232,8 @@ class Session:
         return self.identify
 
     def _no_identify(self) -> LinkTimeout:
-        return LinkTimeout(f"{self.transport.url}: no IDENTIFY within {self._handshake_timeout_s:.1f} s "
+        quiet = " (silent at first while the board boots: link.boot)" if self._hello.wait_for_boot else ""
+        return LinkTimeout(f"{self.transport.url}: no IDENTIFY within {self._handshake_timeout_s:.1f} s{quiet} "
                            "(is the rovi firmware flashed and the baud rate right?)")
 
     def ping(self, timeout: float = 0.5) -> float:
@@ -271,16 +252,11 @@ class Session:
 
     # ------------------------------------------------------------------ internals
 
-    def _next_seq(self) -> int:
-        seq = self._seq
-        self._seq = (self._seq + 1) & 0xFF
-        return seq
-
     def _window_open(self, size: int, block: bool) -> bool:
         # Wait as long as the link is up: it fails by itself after MAX_RETRIES, and dropping a
         # command here would silently lose a one-shot.
         deadline = time.monotonic() + WINDOW_WAIT_MAX_S
-        while len(self._pending) >= m.WINDOW or sum(len(p.wire) for p in self._pending) + size > m.RX_BUFFER:
+        while not self._window.has_room(size):
             if not block:
                 return False
             left = deadline - time.monotonic()
@@ -306,19 +282,18 @@ class Session:
             except Exception:  # a listener's bug must not kill the link thread
                 log.exception("link listener failed on %s", event)
 
-    def _begin_handshake(self, deadline: float | None) -> None:
+    def _begin_handshake(self, deadline: float | None, after_open: bool = False) -> None:
         self.stats.state = CONNECTING
-        self._pending.clear()
-        self._handshake_deadline = deadline
-        if self._seq == 0xFF:  # an answer seq of 0 would look like the boot IDENTIFY
-            self._seq = 0
+        self._window.clear()
+        if self._window.seq == 0xFF:  # an answer seq of 0 would look like the boot IDENTIFY
+            self._window.seq = 0
         # Retries reuse one seq: every answer then names the same next seq, and the MCU's
         # FIFO order guarantees a repeated HELLO is handled before our first command.
-        self._hello_seq = self._next_seq()
-        self._send_hello()
+        self._hello_seq = self._window.next_seq()
+        if self._hello.begin(time.monotonic(), deadline, after_open=after_open):
+            self._send_hello()
 
     def _send_hello(self) -> None:
-        self._hello_sent = time.monotonic()
         self._write(encode_frame(self.hello, self._hello_seq))
 
     def _link_down(self, reason: str) -> None:
@@ -328,12 +303,11 @@ class Session:
             was_up = self.state == UP
             self.stats.state = DOWN
             self.stats.link_failures += 1
-            self._pending.clear()
-            self._last_motors = None
+            self._window.clear()
             self.transport.close()
             self._next_reopen = time.monotonic() + REOPEN_S
             self._acked.notify_all()
-        if self._handshake_deadline is not None and not self._handshake_done.is_set():
+        if self._hello.deadline is not None and not self._handshake_done.is_set():
             self._handshake_error = LinkError(f"{self.transport.url}: {reason}")
             self._handshake_done.set()
             if self.identify is None:
@@ -355,7 +329,7 @@ class Session:
                     continue
                 self.stats.reconnects += 1
                 with self._lock:
-                    self._begin_handshake(deadline=None)
+                    self._begin_handshake(deadline=None, after_open=True)
             try:
                 data = self.transport.read(self._read_timeout())
             except LinkClosed as exc:
@@ -385,6 +359,8 @@ class Session:
             self._on_identify(frame, msg)
             return
         with self._lock:
+            if self.state == CONNECTING and self._hello.phase == "silent" and self._hello.heard(now):
+                self._send_hello()  # the sketch is running (a bootloader says nothing unasked)
             if self.state != UP:
                 return
             if isinstance(msg, m.Ack) and msg.result == m.Result.NO_SESSION:
@@ -424,7 +400,8 @@ class Session:
                 return  # a late answer to a repeated HELLO of this session
             if not answered:
                 if self.state == CONNECTING:
-                    self._send_hello()  # the boot announcement: the board is listening now
+                    if self._hello.heard(time.monotonic()):
+                        self._send_hello()  # the boot announcement: the board is listening now
                     return
                 if self.state == UP:
                     self.stats.mcu_resets += 1
@@ -460,12 +437,12 @@ class Session:
         with self._lock:
             first = self.identify is None
             self.identify = msg
-            self._seq = frame.seq
+            self._window.seq = frame.seq
             self._handshake_error = None
             self.shutdown_reason = m.ShutdownReason(msg.shutdown_reason) if msg.shutdown_reason in \
                 m.SHUTDOWNREASON_TEXT else msg.shutdown_reason
             self.stats.state = UP
-            self._handshake_deadline = None
+            self._hello.done()
             self._acked.notify_all()
         self._handshake_done.set()
         if not first:
@@ -473,17 +450,10 @@ class Session:
         self._emit("link_up", f"{msg.board} v{msg.fw_major}.{msg.fw_minor}.{msg.fw_patch}")
 
     def _on_cumulative_ack(self, expected: int, now: float) -> None:
-        keep = []
-        for p in self._pending:
-            if seq_before(p.seq, expected):
-                self.stats.acked += 1
-                if p.retries == 0:  # Karn: only unambiguous samples
-                    self._rto.sample(now - p.first_sent)
-            else:
-                keep.append(p)
-        self._pending = keep
-        self.stats.srtt_ms = None if self._rto.srtt is None else self._rto.srtt * 1000
-        self.stats.rto_ms = self._rto.rto * 1000
+        self.stats.acked += self._window.on_ack(expected, now)
+        rto = self._window.rto
+        self.stats.srtt_ms = None if rto.srtt is None else rto.srtt * 1000
+        self.stats.rto_ms = rto.rto * 1000
 
     def _on_ack(self, msg: m.Ack, now: float) -> None:
         # OUT_OF_ORDER and DUPLICATE say nothing final about the command: the first means it
@@ -493,10 +463,10 @@ class Session:
             if len(self._results) > 256:
                 self._results.pop(next(iter(self._results)))
         if msg.result == m.Result.OUT_OF_ORDER:
-            if self._pending and now - self._last_fast_retransmit > self._rto.rto / 2:
-                self._last_fast_retransmit = now
+            wires = self._window.fast_retransmit(now)
+            if wires:
                 self.stats.fast_retransmits += 1
-                self._retransmit_all(now)
+                self._resend(wires)
         elif msg.result == m.Result.SHUTDOWN:
             self.stats.refused += 1
         elif msg.result not in (m.Result.OK, m.Result.DUPLICATE):
@@ -509,46 +479,40 @@ class Session:
             if reason != m.ShutdownReason.NONE:
                 self._emit("shutdown", m.SHUTDOWNREASON_TEXT.get(reason, f"reason {reason}"))
 
-    def _retransmit_all(self, now: float) -> None:
-        for p in self._pending:
-            p.retries += 1
-            p.last_sent = now
-            self.stats.retransmits += 1
-            self._write(p.wire)
+    def _resend(self, wires: list[bytes]) -> None:
+        self.stats.retransmits += len(wires)
+        for wire in wires:
+            self._write(wire)
 
     def _service_timers(self, now: float) -> None:
         with self._lock:
             if self.state == CONNECTING:
-                if self._handshake_deadline is not None and now > self._handshake_deadline:
+                action = self._hello.poll(now)
+                if action == SEND:
+                    self._send_hello()
+                elif action == TIMEOUT:
                     self._handshake_error = self._no_identify()
                     self._handshake_done.set()
-                    self._handshake_deadline = None
                     if self.identify is None:
                         self._running = False  # never connected: connect() raises, nothing to keep
-                elif now - self._hello_sent > m.HELLO_RETRY_MS / 1000:
-                    self._send_hello()
                 return
             if self.state != UP:
                 return
-            if self._pending and now - self._pending[0].last_sent > self._rto.rto:
-                if self._pending[0].retries >= m.MAX_RETRIES:
-                    failed = self._pending[0]
-                    reason = f"no ack for {failed.msg.NAME} seq {failed.seq} after {m.MAX_RETRIES} retransmits"
-                else:
-                    self._rto.backoff()
-                    self._retransmit_all(now)
-                    return
+            action = self._window.timer(now)
+            if action == RETRANSMIT:
+                self._resend(self._window.retransmit_all(now))
+                return
+            if action == FAILED:
+                failed = self._window.pending[0]
+                reason = f"no ack for {failed.msg.NAME} seq {failed.seq} after {m.MAX_RETRIES} retransmits"
             else:
-                reason = ""
-                if now - self._last_tx > m.KEEPALIVE_MS / 1000 and self._last_motors is not None:
-                    # Refresh only a setpoint the application renewed within the link timeout:
-                    # a stalled application must let the firmware's deadman stop the robot.
-                    fresh = now - self._motors_set_at <= self.hello.link_timeout_ms / 1000
-                    if fresh and any(self._last_motors.values):
-                        self.send(self._last_motors, block=False)
-                    else:
-                        self._last_motors = None
-                elif now - self._last_tx > IDLE_PING_S:
+                if now - self._last_tx > m.KEEPALIVE_MS / 1000:
+                    for keepalive in self._keepalives:
+                        msg = keepalive(now)
+                        if msg is not None:
+                            self.send(msg, block=False)
+                            return
+                if now - self._last_tx > IDLE_PING_S:
                     self.send(m.Ping(nonce=0), block=False)
                 return
         self._link_down(reason)

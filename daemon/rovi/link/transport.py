@@ -6,6 +6,8 @@ unplugged, emulator gone) surfaces as LinkClosed, never as a pyserial-specific e
 
 from __future__ import annotations
 
+import os
+import stat
 import termios
 
 import serial
@@ -19,6 +21,21 @@ class Transport:
         self.url = url
         self.baud = baud or DEFAULT_BAUD
         self._port: serial.SerialBase | None = None
+
+    @property
+    def resets_on_open(self) -> bool:
+        """True for a real serial device: opening it raises DTR, which resets an Arduino into its
+        bootloader. False for a pty (the emulator, ``rovi sim``), a socket:// or loop:// URL."""
+        if "://" in self.url:
+            return False
+        try:
+            st = os.stat(self.url)
+        except OSError:
+            return True  # not there yet (a USB adapter being plugged in): assume the real thing
+        if not stat.S_ISCHR(st.st_mode):
+            return False
+        # Unix98 pty slaves (/dev/pts/N) have majors 136..143.
+        return not (136 <= os.major(st.st_rdev) <= 143 or os.path.realpath(self.url).startswith("/dev/pts/"))
 
     @property
     def is_open(self) -> bool:
