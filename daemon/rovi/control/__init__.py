@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 
 from rovi.control.core import ControlCore
+from rovi.errors import RoviError
 from rovi.service.logs import event
 
 log = logging.getLogger("rovi.control")
@@ -35,8 +36,14 @@ def attach(daemon) -> Control:
     try:
         path = resolve_path(cfg.control.socket)
         if path is not None:
-            control.socket = ControlSocket(core, path, cfg.control.group)
-            event(log, "control_socket", "control socket %s (rovi ctl --socket %s)", path, path)
+            try:
+                control.socket = ControlSocket(core, path, cfg.control.group)
+                event(log, "control_socket", "control socket %s (rovi ctl --socket %s)", path, path)
+            except RoviError as exc:
+                if cfg.control.socket != "auto":
+                    raise
+                # a second daemon of the same user (a test, a demo) runs without a socket rather than not at all
+                event(log, "control_socket", "control socket off: %s", exc, level=logging.WARNING)
         else:
             event(log, "control_socket", "control socket off (set control.socket to a path to use rovi ctl)")
         if cfg.web.enabled:
