@@ -105,7 +105,7 @@ def _live(args: argparse.Namespace, board: tuple[int, int]) -> list:
     from rovi.capture import source_for
     from rovi.config import DEFAULT_PATH, load_config
     from rovi.errors import CaptureError, VisionError
-    from rovi.vision.calibration import find_board
+    from rovi.vision.calibration import find_board, sharpness
 
     save = Path(args.dir) if args.dir else None
     if save is not None:
@@ -126,6 +126,8 @@ def _live(args: argparse.Namespace, board: tuple[int, int]) -> list:
             # A new view only when the board moved: twenty copies of one pose pin nothing down.
             if corners is None or (last is not None and np.abs(corners - last).mean() < 0.05 * gray.shape[1]):
                 continue
+            if sharpness(gray, board, corners) > args.max_blur_px:
+                continue  # moving while the shutter was open: wait for it to hold still
             last = corners
             name = f"view{len(views):02d}.png"
             views.append((name, gray))

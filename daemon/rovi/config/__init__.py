@@ -92,11 +92,24 @@ def from_source(src: Source) -> Config:
             config.detectors = build_detectors(raw_detectors, src.locate)
         except ConfigError as exc:
             ctx.problems.extend(exc.problems)
+        if config.camera.calibration and not ctx.problems:
+            _use_calibration(config)
     detectors_raw = raw_detectors if isinstance(raw_detectors, dict) else {}
     config.behaviours = build_behaviours(data.get("behaviours"), Env(config.robot, config.pid), ctx, detectors_raw)
     if ctx.problems:
         raise ConfigError(sorted(ctx.problems, key=_line_of))  # read like the file, top to bottom
     return config
+
+
+def _use_calibration(config: Config) -> None:
+    """camera.calibration reaches every detector that takes one (the AprilTag pose) without its own."""
+    from rovi.vision.calibration import load_calibration
+
+    calibration = load_calibration(config.camera.calibration)
+    for detector in config.detectors:
+        hook = getattr(detector, "use_calibration", None)
+        if hook is not None:
+            hook(calibration)
 
 
 def _line_of(problem: str) -> int:

@@ -49,8 +49,12 @@ class CameraConfig:
     retry_initial_s: float = opt(0.5, lo=0.05, hi=60.0, doc="first reopen delay after the camera is lost")
     retry_max_s: float = opt(5.0, lo=0.05, hi=600.0, doc="reopen delay doubles up to this")
     synthetic: SceneConfig = opt(factory=SceneConfig)
+    calibration: str | None = opt(None, path="file",
+                                  doc="ROS camera_info YAML (rovi calibrate): AprilTag pose, world camera")
 
     def validate(self, ctx: Context, path: KeyPath) -> None:
+        if self.calibration is not None:
+            self._check_calibration(ctx, path)
         for name in self.controls:
             if name not in V4L2_CONTROLS:
                 ctx.problem(path + ("controls", name), f"unknown V4L2 control (known: {', '.join(V4L2_CONTROLS)})")
@@ -66,6 +70,19 @@ class CameraConfig:
                     self.path = str(resolved)
         if self.retry_max_s < self.retry_initial_s:
             ctx.problem(path + ("retry_max_s",), "must be >= retry_initial_s")
+
+    def _check_calibration(self, ctx: Context, path: KeyPath) -> None:
+        from rovi.errors import ConfigError
+        from rovi.vision.calibration import load_calibration
+
+        try:
+            cal = load_calibration(self.calibration)
+        except ConfigError as exc:  # already file:line in the calibration file
+            ctx.problems.extend(exc.problems)
+            return
+        if not cal.fits(self.width, self.height):
+            ctx.problem(path + ("calibration",), f"made at {cal.width}x{cal.height}, another aspect ratio "
+                                                 f"than the camera's {self.width}x{self.height}")
 
 
 @dataclass

@@ -7,9 +7,12 @@ cells: ``hamming`` = bits that differ from the id's code (best rotation), and
 ``decision_margin`` = the smallest distance, in grey levels, of a cell's mean from the
 black/white threshold (small = a bit nearly flipped).
 
-Pose needs the camera intrinsics (``fx``, ``fy``, ``cx``, ``cy``; distortion optional) and
-the tag size (outer edge of the black border, metres); it is solved with IPPE_SQUARE,
-the solver made for one planar square. Without intrinsics the pose is left out.
+Pose needs the camera intrinsics and the tag size (outer edge of the black border, metres);
+it is solved with IPPE_SQUARE, the solver made for one planar square. The intrinsics come
+from a calibration file (``calibration:``, the ROS ``camera_info`` YAML that ``rovi calibrate``
+writes, scaled to the frame's size; the daemon's ``camera.calibration`` fills it in), or typed
+by hand (``fx``, ``fy``, ``cx``, ``cy``, ``dist``). Without intrinsics the pose is left out.
+``model:`` draws a Wavefront ``.obj`` on each tag instead of the cube.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import cv2
 import numpy as np
 
 from rovi.vision.base import Detection, Detector, as_bgr, register
+from rovi.vision.calibration import Calibration, load_calibration
 from rovi.vision.quad import bbox_of, draw_outline
 from rovi.vision.scene_markers import APRILTAG_DICTS
 
@@ -69,6 +73,7 @@ class AprilTagDetector(Detector):
         cx: float | None = None
         cy: float | None = None
         dist: list[float] = field(default_factory=list)
+        calibration: str | None = None  # ROS camera_info YAML, instead of fx, fy, cx, cy, dist
         # Measured on rendered 640x480 frames: "subpix" 1.3 ms and pose error <= 1.3 %;
         # aruco's "apriltag" refinement (another quad finder) found the same tags in 85 ms.
         refine: str = "subpix"
@@ -76,6 +81,7 @@ class AprilTagDetector(Detector):
         subpixel: bool = True
         max_hamming: int = 2
         cube: bool = True  # draw a cube on each tag, besides the axes
+        model: str | None = None  # a Wavefront .obj drawn on each tag instead of the cube
 
         def __post_init__(self):
             if not isinstance(self.family, str) or self.family not in APRILTAG_DICTS:
@@ -94,6 +100,8 @@ class AprilTagDetector(Detector):
                 raise ValueError("give all of fx, fy, cx, cy (pixels) or none of them")
             if camera and not (self.fx > 0 and self.fy > 0):
                 raise ValueError("fx: fx and fy must be positive")
+            if self.calibration is not None and (camera or self.dist):
+                raise ValueError("calibration: give a calibration file or fx, fy, cx, cy and dist, not both")
 
     def __init__(self, params: "AprilTagDetector.Params | None" = None):
         super().__init__(params)
@@ -101,14 +109,34 @@ class AprilTagDetector(Detector):
         self._dictionary = cv2.aruco.getPredefinedDictionary(APRILTAG_DICTS[p.family])
         # One ArucoDetector per worker thread: OpenCV does not promise a shared one is safe.
         self._local = threading.local()
-        self._camera = None
-        if p.fx is not None:
-            self._camera = np.array([[p.fx, 0, p.cx], [0, p.fy, p.cy], [0, 0, 1]], dtype=np.float64)
-        self._dist = np.array(p.dist or [0.0] * 5, dtype=np.float64)
+        # The lens: a Calibration, scaled to each frame's size when the pose is solved.
+        self._lens: Calibration | None = None
+        if p.calibration is not None:
+            self._lens = load_calibration(p.calibration)
+        elif p.fx is not None:
+            matrix = np.array([[p.fx, 0, p.cx], [0, p.fy, p.cy], [0, 0, 1]], dtype=np.float64)
+            self._lens = Calibration(0, 0, matrix, np.array(p.dist or [0.0] * 5, dtype=np.float64))
+        self._mesh = None
+        if p.model is not None:
+            from rovi.vision.wavefront import load_obj
+
+            self._mesh = load_obj(p.model).fitted(p.tag_size)
         half = p.tag_size / 2
         # aruco's corner order (clockwise from the tag's top-left) as IPPE_SQUARE wants it.
         self._object = np.array([[-half, half, 0], [half, half, 0], [half, -half, 0], [-half, -half, 0]],
                                 dtype=np.float64)
+
+    def use_calibration(self, calibration: Calibration) -> None:
+        """The camera's calibration (``camera.calibration``), unless the detector has its own intrinsics."""
+        if self._lens is None:
+            self._lens = calibration
+
+    def _intrinsics(self, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray] | None:
+        """Camera matrix and distortion for a frame of ``shape``; hand-typed ones apply at any size."""
+        if self._lens is None:
+            return None
+        lens = self._lens if self._lens.width == 0 else self._lens.scaled(shape[1], shape[0])
+        return lens.matrix, lens.dist
 
     def _aruco(self) -> "cv2.aruco.ArucoDetector":
         detector = getattr(self._local, "detector", None)
@@ -127,6 +155,7 @@ class AprilTagDetector(Detector):
         if ids is None:
             return []
         found = []
+        camera = self._intrinsics(gray.shape)
         for quad, tag_id, conf in zip(corners, ids.ravel(), np.ravel(confidence)):
             quad = quad.reshape(4, 2).astype(np.float64)
             if self.params.subpixel:
@@ -134,28 +163,30 @@ class AprilTagDetector(Detector):
             hamming, margin = self._quality(gray, quad, int(tag_id))
             if hamming > self.params.max_hamming:
                 continue
-            found.append(self._detection(quad, int(tag_id), float(conf), hamming, margin))
+            found.append(self._detection(quad, int(tag_id), float(conf), hamming, margin, camera))
         return found
 
-    def _detection(self, quad: np.ndarray, tag_id: int, conf: float, hamming: int, margin: float) -> TagDetection:
+    def _detection(self, quad: np.ndarray, tag_id: int, conf: float, hamming: int, margin: float,
+                   camera: tuple[np.ndarray, np.ndarray] | None) -> TagDetection:
         return TagDetection(
             detector="apriltag", label=str(tag_id), center=_centre(quad),
             bbox=bbox_of(quad), confidence=conf,
             tag_id=tag_id, family=self.params.family, corners=tuple((float(x), float(y)) for x, y in quad),
-            hamming=hamming, decision_margin=margin, pose=self._pose(quad),
+            hamming=hamming, decision_margin=margin, pose=self._pose(quad, camera),
         )
 
-    def _pose(self, quad: np.ndarray) -> TagPose | None:
-        if self._camera is None:
+    def _pose(self, quad: np.ndarray, camera: tuple[np.ndarray, np.ndarray] | None) -> TagPose | None:
+        if camera is None:
             return None
+        matrix, dist = camera
         for method in (cv2.SOLVEPNP_IPPE_SQUARE, cv2.SOLVEPNP_IPPE, cv2.SOLVEPNP_ITERATIVE):
-            ok, rvec, tvec = cv2.solvePnP(self._object, quad, self._camera, self._dist, flags=method)
+            ok, rvec, tvec = cv2.solvePnP(self._object, quad, matrix, dist, flags=method)
             # OpenCV 5.1's IPPE_SQUARE returns NaN for a tag seen exactly square-on.
             if ok and np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec)):
                 break
         else:
             return None
-        projected, _ = cv2.projectPoints(self._object, rvec, tvec, self._camera, self._dist)
+        projected, _ = cv2.projectPoints(self._object, rvec, tvec, matrix, dist)
         error = float(np.sqrt(np.mean(np.sum((projected.reshape(4, 2) - quad) ** 2, axis=1))))
         t = tuple(float(v) for v in tvec.ravel())
         return TagPose(t, tuple(float(v) for v in rvec.ravel()), float(np.linalg.norm(tvec)), error)
@@ -179,23 +210,28 @@ class AprilTagDetector(Detector):
 
     def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
         out = as_bgr(frame).copy()
+        camera = self._intrinsics(out.shape)
         for det in detections:
             if not isinstance(det, TagDetection) or det.corners is None:
                 continue
             draw_outline(out, det.corners, det.label, (det.center[0] - 8, det.center[1] + 5))
-            if det.pose is not None and self._camera is not None:
-                self._draw_pose(out, det.pose)
+            if det.pose is not None and camera is not None:
+                self._draw_pose(out, det.pose, *camera)
         return out
 
-    def _draw_pose(self, out: np.ndarray, pose: TagPose) -> None:
+    def _draw_pose(self, out: np.ndarray, pose: TagPose, matrix: np.ndarray, dist: np.ndarray) -> None:
         rvec, tvec = np.array(pose.rvec), np.array(pose.tvec)
         length = self.params.tag_size
-        cv2.drawFrameAxes(out, self._camera, self._dist, rvec, tvec, length * 0.75, 2)
-        if not self.params.cube:
+        if self._mesh is not None:
+            from rovi.vision.wavefront import draw_mesh
+
+            draw_mesh(out, self._mesh, rvec, tvec, matrix, dist)
+        cv2.drawFrameAxes(out, matrix, dist, rvec, tvec, length * 0.75, 2)
+        if not self.params.cube or self._mesh is not None:
             return
         base = self._object
         top = base + np.array([0, 0, length])  # z points out of the tag, towards the camera
-        pts, _ = cv2.projectPoints(np.vstack([base, top]), rvec, tvec, self._camera, self._dist)
+        pts, _ = cv2.projectPoints(np.vstack([base, top]), rvec, tvec, matrix, dist)
         pts = pts.reshape(-1, 2).astype(np.int32)
         for i in range(4):
             j = (i + 1) % 4

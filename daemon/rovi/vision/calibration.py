@@ -135,22 +135,44 @@ class Calibration:
         m1, m2 = self._maps[key]
         return cv2.remap(image, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
-    def distort(self, ideal: np.ndarray) -> np.ndarray:
-        """What this camera sees, given the pinhole image ``ideal`` (same matrix): the renderers' lens."""
-        cal = self.scaled(ideal.shape[1], ideal.shape[0])
+    def pinhole_cover(self) -> tuple[int, int, int, int]:
+        """(width, height, left, top) of the pinhole frame, with this matrix shifted by (left, top),
+        that holds every ray this lens sees: a renderer draws that, and ``distort`` bends it into
+        this camera's frame without stretching the edges (a barrel lens sees past the pinhole frame)."""
+        w, h = self.width, self.height
+        edge = np.concatenate([np.stack([np.arange(0, w, 4), np.zeros_like(np.arange(0, w, 4))], 1),
+                               np.stack([np.arange(0, w, 4), np.full_like(np.arange(0, w, 4), h - 1)], 1),
+                               np.stack([np.zeros_like(np.arange(0, h, 4)), np.arange(0, h, 4)], 1),
+                               np.stack([np.full_like(np.arange(0, h, 4), w - 1), np.arange(0, h, 4)], 1)])
+        ideal = self._ideal_points(edge.astype(np.float32)).reshape(-1, 2)
+        left = int(math.ceil(max(0.0, -float(ideal[:, 0].min())))) + 1
+        top = int(math.ceil(max(0.0, -float(ideal[:, 1].min())))) + 1
+        right = int(math.ceil(max(float(w - 1), float(ideal[:, 0].max())))) + 2
+        bottom = int(math.ceil(max(float(h - 1), float(ideal[:, 1].max())))) + 2
+        return left + right, top + bottom, left, top
+
+    def distort(self, ideal: np.ndarray, left: int = 0, top: int = 0) -> np.ndarray:
+        """What this camera sees, given the pinhole image ``ideal`` with this matrix (its principal
+        point moved by ``left``, ``top``, as ``pinhole_cover`` gives): the renderers' lens."""
+        # With an offset, ``ideal`` is this calibration's cover frame; without, a frame of its own size.
+        cal = self if (left or top) else self.scaled(ideal.shape[1], ideal.shape[0])
         if not cal.distorted:
             return ideal
-        key = ("distort", cal.width, cal.height)
+        key = ("distort", cal.width, cal.height, left, top)
         if key not in self._maps:
             # For each output (distorted) pixel, where its ray lands in the pinhole image.
             xs, ys = np.meshgrid(np.arange(cal.width, dtype=np.float32), np.arange(cal.height, dtype=np.float32))
-            pts = np.stack([xs.ravel(), ys.ravel()], axis=1).reshape(-1, 1, 2)
-            ideal_pts = cv2.undistortPoints(pts, cal.matrix, cal.dist, None, None, cal.matrix,
-                                            (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-6))
-            maps = ideal_pts.reshape(cal.height, cal.width, 2)
+            pts = np.stack([xs.ravel(), ys.ravel()], axis=1)
+            maps = cal._ideal_points(pts).reshape(cal.height, cal.width, 2) + np.float32([left, top])
             self._maps[key] = cv2.convertMaps(maps[..., 0].copy(), maps[..., 1].copy(), cv2.CV_16SC2)
         m1, m2 = self._maps[key]
         return cv2.remap(ideal, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+    def _ideal_points(self, pixels: np.ndarray) -> np.ndarray:
+        """Distorted pixels (N x 2) -> where a pinhole camera with the same matrix sees their rays."""
+        stop = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-6)
+        return cv2.undistortPoints(pixels.reshape(-1, 1, 2).astype(np.float32), self.matrix, self.dist,
+                                   None, None, self.matrix, stop).reshape(-1, 2)
 
     def to_yaml(self, comment: str = "") -> str:
         """The ROS ``camera_info`` layout; ``comment`` lines go first, as YAML comments."""
@@ -247,6 +269,11 @@ def find_board(gray: np.ndarray, board: tuple[int, int]) -> np.ndarray | None:
     return cv2.cornerSubPix(gray, corners, (win, win), (-1, -1), _SUBPIX)
 
 
+def sharpness(gray: np.ndarray, board: tuple[int, int], corners: np.ndarray) -> float:
+    """Mean width, in pixels, of the board's black-white edges (about 2 when sharp; blur widens it)."""
+    return float(cv2.estimateChessboardSharpness(gray, board, corners)[0][0])
+
+
 def board_points(board: tuple[int, int], square_m: float) -> np.ndarray:
     cols, rows = board
     grid = np.zeros((rows * cols, 3), np.float32)
@@ -279,7 +306,7 @@ def calibrate(images: Iterable[tuple[str, np.ndarray]], board: tuple[int, int], 
             view.reason = "board not found"
             continue
         view.found, view.corners = True, corners
-        view.sharpness_px = float(cv2.estimateChessboardSharpness(gray, board, corners)[0][0])
+        view.sharpness_px = sharpness(gray, board, corners)
         if view.sharpness_px > max_blur_px:
             view.reason = f"blurred (edges {view.sharpness_px:.1f} px wide > {max_blur_px})"
             continue

@@ -2,7 +2,9 @@
 
 Frames: world (x, y on the floor, z up), robot (x forward, y left, z up, at the robot's centre on
 the floor), camera (OpenCV: x right, y down, z along the optical axis). Intrinsics are
-``rovi.vision.scene_markers.Camera`` (pinhole, no distortion).
+``rovi.vision.scene_markers.Camera`` (pinhole); with a calibration file (``world.camera.calibration``,
+else the daemon's ``camera.calibration``, read by the one loader ``rovi.vision.calibration``) the
+world's camera takes its matrix, and its distortion bends the rendered frame and the projections.
 """
 
 from __future__ import annotations
@@ -11,10 +13,11 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
-import yaml
 
-from rovi.errors import ConfigError
+from rovi.errors import ConfigError, VisionError
+from rovi.vision.calibration import Calibration, load_calibration
 from rovi.vision.scene_markers import Camera
 from rovi.world.config import CameraMount
 
@@ -31,25 +34,23 @@ class CameraPose:
         return (np.asarray(points, dtype=np.float64) - self.center) @ self.rotation.T
 
 
-def intrinsics(width: int, height: int, mount: CameraMount) -> Camera:
-    if mount.calibration:
-        return _load_calibration(mount.calibration, width, height)
+def lens(width: int, height: int, mount: CameraMount, calibration: str | Path | None = None) -> Calibration | None:
+    """The calibration the world's camera uses at ``width`` x ``height``: the mount's file, else ``calibration``."""
+    path = mount.calibration or calibration
+    if not path:
+        return None
+    try:
+        return load_calibration(path).scaled(width, height)
+    except VisionError as exc:
+        raise ConfigError(f"{path}:1: calibration: {exc}") from exc
+
+
+def intrinsics(width: int, height: int, mount: CameraMount, calibrated: Calibration | None = None) -> Camera:
+    calibrated = calibrated or lens(width, height, mount)
+    if calibrated is not None:
+        return Camera(width, height, calibrated.fx, calibrated.fy, calibrated.cx, calibrated.cy)
     f = (width / 2) / math.tan(math.radians(mount.hfov_deg) / 2)
     return Camera(width, height, f, f, (width - 1) / 2, (height - 1) / 2)
-
-
-def _load_calibration(path: str, width: int, height: int) -> Camera:
-    try:
-        data = yaml.safe_load(Path(path).read_text())
-        if "camera_matrix" in data:
-            k = np.asarray(data["camera_matrix"], dtype=float).reshape(3, 3)
-            fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
-        else:
-            fx, fy, cx, cy = (float(data[k]) for k in ("fx", "fy", "cx", "cy"))
-        scale = width / float(data.get("width", width))
-    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
-        raise ConfigError(f"{path}:1: calibration: needs fx, fy, cx, cy or camera_matrix ({exc})") from exc
-    return Camera(width, height, fx * scale, fy * scale, cx * scale, cy * scale)
 
 
 def look(yaw: float, pitch: float) -> np.ndarray:
@@ -68,10 +69,19 @@ def camera_pose(x: float, y: float, theta: float, mount: CameraMount, pan: float
     return CameraPose(look(theta + math.radians(mount.yaw_deg) + pan, math.radians(mount.tilt_deg) + tilt), center)
 
 
-def project(points: np.ndarray, pose: CameraPose, cam: Camera) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 3) world points -> (N, 2) pixels and (N,) depths; a depth <= 0 is behind the camera."""
+def project(points: np.ndarray, pose: CameraPose, cam: Camera,
+            calibrated: Calibration | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) world points -> (N, 2) pixels and (N,) depths; a depth <= 0 is behind the camera.
+
+    With a distorting ``calibrated`` lens the pixels are where that lens puts them (as in the
+    frames ``Calibration.distort`` bends).
+    """
     pc = pose.to_camera(points)
     z = pc[:, 2]
     safe = np.where(np.abs(z) < 1e-9, 1e-9, z)
+    if calibrated is not None and calibrated.distorted and len(pc):
+        normalised = np.stack([pc[:, 0] / safe, pc[:, 1] / safe, np.ones_like(z)], axis=1)
+        uv, _ = cv2.projectPoints(normalised, np.zeros(3), np.zeros(3), cam.matrix(), calibrated.dist)
+        return uv.reshape(-1, 2), z
     uv = np.stack([cam.fx * pc[:, 0] / safe + cam.cx, cam.fy * pc[:, 1] / safe + cam.cy], axis=1)
     return uv, z

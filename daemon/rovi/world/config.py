@@ -25,7 +25,7 @@ class CameraMount:
     yaw_deg: float = opt(0.0, lo=-180.0, hi=180.0, doc="left of the robot's heading")
     hfov_deg: float = opt(62.0, lo=10.0, hi=170.0, doc="horizontal field of view (ignored with calibration)")
     calibration: str | None = opt(None, path="file",
-                                  doc="YAML with fx, fy, cx, cy (pixels at camera.width x height)")
+                                  doc="ROS camera_info YAML (rovi calibrate); default: camera.calibration")
 
 
 @dataclass

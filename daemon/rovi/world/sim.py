@@ -21,7 +21,8 @@ import numpy as np
 
 from rovi.config.schema import CameraConfig, RobotConfig
 from rovi.errors import LinkError, RoviError
-from rovi.world.camera import CameraPose, camera_pose, intrinsics, project
+from rovi.vision.scene_markers import Camera
+from rovi.world.camera import CameraPose, camera_pose, intrinsics, lens, project
 from rovi.world.config import WorldConfig
 from rovi.world.model import WorldFile
 from rovi.world.plant import Plant
@@ -53,8 +54,10 @@ class WorldSim:
         self.world, self.cfg, self.robot_cfg = world, cfg, robot
         self.timeline = Timeline(world)
         self.plant = Plant(robot, cfg, cfg.seed)
-        self.cam = intrinsics(camera.width, camera.height, cfg.camera)
+        self.lens = lens(camera.width, camera.height, cfg.camera, camera.calibration)
+        self.cam = intrinsics(camera.width, camera.height, cfg.camera, self.lens)
         self._renderer = None
+        self._cover: tuple[int, int] | None = None  # where the lens frame sits in the rendered one
         self._lock = threading.Lock()
         self._halt = threading.Event()
         self._thread: threading.Thread | None = None
@@ -104,11 +107,21 @@ class WorldSim:
         if self._renderer is None:
             from rovi.world.render import Renderer  # OpenCV-heavy: only when a frame is wanted
 
-            self._renderer = Renderer(self.world, self.cam, self.cfg.image, self.cfg.seed)
+            self._renderer = Renderer(self.world, self._render_camera(), self.cfg.image, self.cfg.seed)
         t = self.now()
         with self._lock:  # the timeline is advanced by the physics thread
             snap = self.timeline.snapshot(t)
-        return self._renderer.render(self.camera(), snap)
+        frame = self._renderer.render(self.camera(), snap)
+        return frame if self._cover is None else self.lens.distort(frame, *self._cover)
+
+    def _render_camera(self) -> Camera:
+        """The pinhole frame the renderer draws: with a distorting lens, one wide enough for all its rays."""
+        self._cover = None
+        if self.lens is None or not self.lens.distorted:
+            return self.cam
+        width, height, left, top = self.lens.pinhole_cover()
+        self._cover = (left, top)
+        return Camera(width, height, self.cam.fx, self.cam.fy, self.cam.cx + left, self.cam.cy + top)
 
     def targets(self, snap: Snapshot, pose: CameraPose) -> dict[str, list]:
         """Each named ball's centre in the image, normalised to -1..1 of the half-size, and if it is in view."""
@@ -116,7 +129,7 @@ class WorldSim:
         if not named:
             return {}
         pts = np.array([[xy[0], xy[1], b.radius] for b, xy in named])
-        uv, depth = project(pts, pose, self.cam)
+        uv, depth = project(pts, pose, self.cam, self.lens)
         w, h = self.cam.width, self.cam.height
         out = {}
         for (b, _), (u, v), z in zip(named, uv, depth):
