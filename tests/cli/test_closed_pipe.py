@@ -39,8 +39,8 @@ def _run_into_closed_pipe(argv, timeout=30):
 @pytest.mark.parametrize("argv", [
     ["link", "--port", "emulator", "watch"],       # printed from the link's I/O thread: it hung
     ["link", "--port", "emulator", "info"],
-    ["detect", "--json", "{image}"],
-    ["detect", "{image}"],
+    ["detect", "--detectors", "qr", "--json", "{image}"],
+    ["detect", "--detectors", "qr", "{image}"],
     ["qr", "read", "{image}"],
     ["world", "list", "--json"],
     ["check", "-c", "examples/demo.yaml"],

@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -13,10 +14,9 @@ ROVI = [sys.executable, "-m", "rovi"]
 def _harness_argv(link):
     from rovi.link import simavr
 
-    try:
-        paths = simavr.ensure_built()
-    except Exception as exc:  # no toolchain here: the emulator half still runs
-        pytest.skip(f"simavr harness not buildable: {exc}")
+    if shutil.which("avr-gcc") is None or not os.path.isdir("/usr/include/simavr"):
+        pytest.skip("no avr-gcc or simavr headers (tools/install-deps.sh installs them)")
+    paths = simavr.ensure_built()  # with the toolchain, a build failure is a failure, not a skip
     return simavr.harness_argv(paths, json_line=True, link=str(link))
 
 
