@@ -187,10 +187,7 @@ def test_config_problems_point_at_their_keys():
     src = parse_text(text, "robot.yaml")
     with pytest.raises(ConfigError) as err:
         build_detectors(src.data["detectors"], src.locate)
-    assert err.value.problems == ["robot.yaml:5: detectors.color.size: expected [width, height] in pixels, got [320]"]
-    src = parse_text("detectors:\n  color:\n    colors: [red]\n    min_area: -4\n", "robot.yaml")
-    with pytest.raises(ConfigError) as err:
-        build_detectors(src.data["detectors"], src.locate)
-    assert err.value.problems == ["robot.yaml:4: detectors.color.min_area: must not be negative"]
+    assert err.value.problems == ["robot.yaml:4: detectors.color.min_area: -4.0 is out of range (>= 0.0)",
+                                  "robot.yaml:5: detectors.color.size: expected [width, height] in pixels, got [320]"]
     built = build_detectors(parse_text("detectors:\n  color: {colors: [green], space: lab}\n", "r.yaml").data["detectors"])
     assert built[0].classifier.names == ("green",)

@@ -11,11 +11,12 @@ from rovi.vision.base import build_detectors
 
 
 def test_shipped_sets_hold_the_seed_values():
-    lab = thresholds.load("lab.yaml")
+    lab = thresholds.load("hiwonder.yaml")
     assert lab.space == "lab"
     assert lab.colors["red"].lo == (0, 150, 130) and lab.colors["red"].hi == (255, 255, 255)
     assert lab.colors["green"].lo == (47, 0, 135) and lab.colors["blue"].hi == (255, 146, 120)
     assert {"black", "white"} <= set(lab.colors)
+    assert set(thresholds.load("lab.yaml").colors) == set(lab.colors)  # the default names the same colours
     man = thresholds.load("manchester.yaml")
     assert man.space == "hsv"
     assert (man.colors["red"].lo, man.colors["red"].hi) == ((0, 88, 179), (33, 255, 255))
@@ -130,7 +131,7 @@ def test_missing_thresholds_file_and_bad_parameters(tmp_path):
     problems = err.value.problems
     assert problems[0].startswith("robot.yaml:3: detectors.color.thresholds: thresholds file 'nowhere.yaml' not found")
     assert problems[1] == "robot.yaml:5: detectors.shapes.min_area: expected a number, got 'lots'"
-    assert problems[2].startswith("robot.yaml:8: detectors.circles.colours: unknown parameter (known: thresholds, colors")
+    assert problems[2].startswith("robot.yaml:8: detectors.circles.colours: unknown parameter (known: thresholds, space")
     assert len(problems) == 3
 
 

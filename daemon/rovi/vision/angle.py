@@ -24,7 +24,8 @@ import cv2
 import numpy as np
 
 from rovi.vision import masks
-from rovi.vision.base import Detection, as_bgr, register
+from rovi.config.fields import opt
+from rovi.vision.base import ColorParams, Detection, as_bgr, register, size_field
 from rovi.vision.color import ColorBlob, ColorDetector
 
 
@@ -46,18 +47,14 @@ class AngleDetector(masks.ColorBased):
     name = "angle"
 
     @dataclass
-    class Params:
-        thresholds: str = "lab.yaml"
-        colors: list[str] = field(default_factory=lambda: ["red", "green"])
-        space: str | None = None
-        size: list[int] | None = field(default_factory=lambda: [320, 240])
-        blur: int = 3
-        open: int = 3
-        min_area: float = 200.0
+    class Params(ColorParams):
+        colors: list[str] = opt(factory=lambda: ["red", "green"], doc="[from, to]")
+        size: list[int] | None = size_field([320, 240])
 
-        def __post_init__(self):
+        def validate(self):
             if len(self.colors) != 2 or self.colors[0] == self.colors[1]:
-                raise ValueError(f"colors: expected two different colours [from, to], got {self.colors!r}")
+                return [("colors", f"expected two different colours [from, to], got {self.colors!r}")]
+            return []
 
     def setup(self, ranges) -> None:
         p = self.params

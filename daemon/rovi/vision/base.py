@@ -16,6 +16,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from rovi.config.fields import Context, convert, opt
 from rovi.errors import ConfigError, VisionError
 
 
@@ -72,6 +73,91 @@ def config_dir(locate, path: tuple[str, ...]) -> Path | None:
     return None if not name or name.startswith("<") else Path(name).parent
 
 
+class ParamProblems(ValueError):
+    """Every ``(key, message)`` wrong with a detector's parameters, raised when they are built."""
+
+    def __init__(self, problems: list[tuple[str, str]]):
+        super().__init__("; ".join(f"{k}: {m}" for k, m in problems))
+        self.problems = problems
+
+
+class _Collect(Context):
+    """A config Context that keeps ``(key, message)`` pairs: the location is added by whoever
+    built the parameters (``params_from_dict`` knows the config lines, direct callers do not)."""
+
+    def __init__(self) -> None:
+        super().__init__(lambda path: "", Path("."))
+        self.pairs: list[tuple[str, str]] = []
+
+    def problem(self, path, message: str) -> None:
+        self.pairs.append((".".join(str(k) for k in path), message))
+
+
+def kernel(default: int, doc: str = "") -> Any:
+    """A filter kernel size in pixels: 0 (off) or an odd number, as OpenCV's blurs need."""
+    return dataclasses.field(default=default, metadata={"lo": 0, "hi": 255, "path": None, "doc": doc, "odd": True})
+
+
+def size_field(default: list[int] | None, doc: str = "processing size [w, h] in px; [] = full frame") -> Any:
+    """A processing size ``[w, h]`` (``[]`` or null = the full frame)."""
+    return dataclasses.field(default_factory=lambda: None if default is None else list(default),
+                             metadata={"lo": 1, "hi": 100000, "path": None, "doc": doc, "pair": True})
+
+
+def check_params(params: Any) -> list[tuple[str, str]]:
+    """What is wrong with a Params instance, as ``(key, message)`` pairs.
+
+    The one validation path of every detector: each field goes through the config's own
+    converter (types, NaN, the ``opt(lo=, hi=)`` ranges), then the kernel and size rules that
+    ``kernel``/``size_field`` mark, then the class's ``validate()`` for rules across fields.
+    """
+    ctx = _Collect()
+    try:
+        hints = typing.get_type_hints(type(params))
+    except (NameError, TypeError):
+        hints = {}
+    for f in dataclasses.fields(params):
+        value, meta = getattr(params, f.name), dict(f.metadata)
+        if f.name in hints:
+            convert(hints[f.name], value, (f.name,), ctx, meta)
+        if ctx.pairs and ctx.pairs[-1][0].split(".")[0] == f.name:
+            continue
+        if meta.get("odd") and isinstance(value, int) and value and value % 2 == 0:
+            ctx.problem((f.name,), f"must be 0 or an odd kernel size, not {value}")
+        if meta.get("pair") and value and len(value) != 2:
+            ctx.problem((f.name,), f"expected [width, height] in pixels, got {value!r}")
+    if not ctx.pairs:
+        ctx.pairs.extend(params.validate())
+    return ctx.pairs
+
+
+@dataclass
+class DetectorParams:
+    """Base of detector parameters: building one checks it (``check_params``), so a detector
+    made in code and one made from a config file are held to the same rules."""
+
+    def __post_init__(self) -> None:
+        problems = check_params(self)
+        if problems:
+            raise ParamProblems(problems)
+
+    def validate(self) -> list[tuple[str, str]]:
+        """Rules across fields, as ``(key, message)`` pairs; runs once every field is valid."""
+        return []
+
+
+@dataclass
+class ColorParams(DetectorParams):
+    """What every thresholds-based detector takes besides its colour names (``colors`` or
+    ``color``, declared by each detector with its own default)."""
+
+    thresholds: str = opt("lab.yaml", doc="thresholds file: next to the config, or a shipped set")
+    space: str | None = opt(None, doc="lab or hsv; must match the file's space when given")
+    blur: int = kernel(3, "Gaussian kernel before thresholding (px, odd); 0 = off")
+    open: int = opt(3, lo=0, hi=255, doc="opening square (px): removes specks; 0 = off")
+    min_area: float = opt(200.0, lo=0.0, doc="full-frame px^2 a blob must exceed")
+
+
 class Detector:
     """Base class. Subclasses set ``name`` and ``Params`` and implement ``detect``."""
 
@@ -126,6 +212,17 @@ def params_from_dict(cls: type, values: dict[str, Any], where: str = "", *, loca
             return f"{locate(key_path)}: {'.'.join(key_path)}: "
         return f"{where}{key}: " if key else (f"{where.rstrip('.')}: " if where else "")
 
+    def at_nested(dotted_key: str) -> str:
+        """``at`` for a key inside a field (``size.1``, ``hues.red``): the line of that item."""
+        if locate is None:
+            return at(dotted_key)
+        key_path = path + tuple(int(k) if k.isdigit() else k for k in dotted_key.split("."))
+        try:
+            where_at = locate(key_path)
+        except (KeyError, IndexError, TypeError):
+            where_at = locate(path + (dotted_key.split(".")[0],))
+        return f"{where_at}: {'.'.join(str(k) for k in key_path)}: "
+
     try:
         hints = typing.get_type_hints(cls)
     except (NameError, TypeError):
@@ -140,6 +237,8 @@ def params_from_dict(cls: type, values: dict[str, Any], where: str = "", *, loca
         raise ConfigError(problems)
     try:
         return cls(**values)
+    except ParamProblems as exc:
+        raise ConfigError([f"{at_nested(key)}{message}" for key, message in exc.problems]) from None
     except (TypeError, ValueError) as exc:
         message = str(exc)
         key, sep, rest = message.partition(": ")

@@ -15,22 +15,27 @@ Config (``detectors.circles``)::
       param1: 300              # Canny high threshold
       param2: 0.85             # alt: circle perfectness 0-1; gradient: accumulator votes
       max_circles: 8           # per colour
+      min_fill: 0.9            # share of each circle the colour must cover
+      max_deviation: 0.03      # RMS radial deviation of the outline near the circle, / radius (+ 0.5 px)
 
 The masks are smoothed before the transform so their staircase edges give clean gradients;
 each circle found is then refitted (least squares) to the mask's edge points near it, which
-removes the accumulator's quantisation.
+removes the accumulator's quantisation, and checked against the mask (``round_enough``): a
+hexagon or a square's rounded corners give Hough a circle, but not a full disc with a round outline.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Literal
 
 import cv2
 import numpy as np
 
 from rovi.vision import masks
-from rovi.vision.base import Detection, as_bgr, register
+from rovi.config.fields import opt
+from rovi.vision.base import ColorParams, Detection, as_bgr, register, size_field
 from rovi.vision.color import DRAW_BGR
 
 METHODS = {"alt": cv2.HOUGH_GRADIENT_ALT, "gradient": cv2.HOUGH_GRADIENT}
@@ -47,29 +52,23 @@ class CirclesDetector(masks.ColorBased):
     name = "circles"
 
     @dataclass
-    class Params:
-        thresholds: str = "lab.yaml"
-        colors: list[str] = field(default_factory=lambda: ["red", "green", "yellow"])
-        space: str | None = None
-        size: list[int] | None = field(default_factory=lambda: [320, 240])
-        blur: int = 3
-        open: int = 3
-        min_radius: float = 8.0
-        max_radius: float = 0.0
-        min_dist: float = 20.0
-        method: str = "alt"
-        param1: float = 300.0
-        param2: float = 0.85
-        max_circles: int = 8
+    class Params(ColorParams):
+        colors: list[str] = opt(factory=lambda: ["red", "green", "yellow"])
+        size: list[int] | None = size_field([320, 240])
+        min_radius: float = opt(8.0, lo=0.0, doc="full-frame px")
+        max_radius: float = opt(0.0, lo=0.0, doc="full-frame px, 0 = no limit")
+        min_dist: float = opt(20.0, lo=1e-6, doc="full-frame px between centres")
+        method: Literal["alt", "gradient"] = opt("alt")
+        param1: float = opt(300.0, lo=1e-6, doc="Canny high threshold")
+        param2: float = opt(0.85, lo=1e-6, doc="alt: circle perfectness 0-1; gradient: accumulator votes")
+        max_circles: int = opt(8, lo=1, doc="per colour")
+        min_fill: float = opt(0.9, lo=0.0, hi=1.0, doc="share of the circle the colour's blob must cover")
+        max_deviation: float = opt(0.03, lo=0.0, hi=1.0, doc="RMS radial deviation of the blob's outline / radius")
 
-        def __post_init__(self):
-            masks.check_size(self.size, "")
-            if self.method not in METHODS:
-                raise ValueError(f"method: {self.method!r} is not one of {', '.join(METHODS)}")
-            if self.min_radius < 0 or (self.max_radius and self.max_radius < self.min_radius):
-                raise ValueError("max_radius: must be 0 (no limit) or at least min_radius")
-            if self.min_dist <= 0:
-                raise ValueError("min_dist: must be positive")
+        def validate(self):
+            if self.max_radius and self.max_radius < self.min_radius:
+                return [("max_radius", "must be 0 (no limit) or at least min_radius")]
+            return []
 
     def setup(self, ranges) -> None:
         p = self.params
@@ -90,10 +89,12 @@ class CirclesDetector(masks.ColorBased):
                                        minRadius=int(p.min_radius / scale), maxRadius=int(p.max_radius / scale))
             if circles is None:
                 continue
-            edge = np.concatenate([c.reshape(-1, 2) for c in
-                                   cv2.findContours(box, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)[0]]).astype(np.float64)
+            outlines = cv2.findContours(box, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)[0]
+            edge = np.concatenate([c.reshape(-1, 2) for c in outlines]).astype(np.float64)
             for x, y, r in circles.reshape(-1, 3)[: p.max_circles]:
                 x, y, r = _refine(edge, float(x), float(y), float(r))
+                if not round_enough(box, edge, x, y, r, p.min_fill, p.max_deviation):
+                    continue
                 cx, cy, rr = (x + x0) * small.scale_x, (y + y0) * small.scale_y, r * scale
                 found.append(CircleDetection(self.name, name, (float(cx), float(cy)),
                                              (round(cx - rr), round(cy - rr), round(2 * rr), round(2 * rr)),
@@ -108,6 +109,30 @@ class CirclesDetector(masks.ColorBased):
                 cv2.circle(out, (round(d.center[0]), round(d.center[1])), round(d.radius), color, 2)
                 cv2.circle(out, (round(d.center[0]), round(d.center[1])), 2, color, -1)
         return out
+
+
+def round_enough(mask: np.ndarray, edge: np.ndarray, x: float, y: float, r: float,
+                 min_fill: float, max_deviation: float) -> bool:
+    """Whether the mask really holds a disc at (x, y, r), not a polygon Hough rounded off.
+
+    ``fill``: the share of the circle the mask covers (a crescent or a blob's edge scores low).
+    ``deviation``: the RMS distance of the outline points near the circle from it, over r. A
+    hexagon's outline swings between 0.87 and 1 of its circumradius, about 0.04 r RMS from the
+    best circle; a disc's staircase outline stays within half a pixel. Half a pixel is allowed
+    on top, so small discs are not held to a tolerance finer than their pixels.
+    """
+    if r <= 0:
+        return False
+    disc = np.zeros(mask.shape, np.uint8)
+    cv2.circle(disc, (round(x * 16), round(y * 16)), round(r * 16), 255, -1, cv2.LINE_8, 4)
+    inside = cv2.countNonZero(disc)
+    if not inside or cv2.countNonZero(cv2.bitwise_and(disc, mask)) < min_fill * inside:
+        return False
+    d = np.hypot(edge[:, 0] - x, edge[:, 1] - y)
+    near = d[np.abs(d - r) <= 0.25 * r]  # outline points of this circle, not of a blob touching it
+    if len(near) < 8:
+        return False
+    return float(np.sqrt(np.mean((near - r) ** 2))) <= max_deviation * r + 0.5
 
 
 def _refine(edge: np.ndarray, x: float, y: float, r: float, band: float = 2.5) -> tuple[float, float, float]:

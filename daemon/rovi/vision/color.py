@@ -34,7 +34,8 @@ import cv2
 import numpy as np
 
 from rovi.vision import masks, thresholds
-from rovi.vision.base import Detection, as_bgr, register
+from rovi.config.fields import opt
+from rovi.vision.base import ColorParams, Detection, as_bgr, register, size_field
 from rovi.vision.tracking import Tracker, id_source
 
 DRAW_BGR = {"red": (0, 0, 255), "green": (0, 200, 0), "blue": (255, 0, 0), "yellow": (0, 220, 255),
@@ -67,30 +68,15 @@ class ColorDetector(masks.ColorBased):
     name = "color"
 
     @dataclass
-    class Params:
-        thresholds: str = "lab.yaml"
-        colors: list[str] = field(default_factory=lambda: ["red", "green", "blue"])
-        space: str | None = None
-        size: list[int] | None = field(default_factory=lambda: [320, 240])
-        blur: int = 3
-        open: int = 3
-        close: int = 0
-        min_area: float = 200.0
-        max_blobs: int = 8
-        track_gate: float = 100.0
-        track_forget: int = 10
-        vote_frames: int = 3
-        vote_min_area: float = 800.0
-
-        def __post_init__(self):
-            masks.check_size(self.size, "")
-            if self.blur and (self.blur < 0 or self.blur % 2 == 0):
-                raise ValueError(f"blur: must be 0 or an odd kernel size, not {self.blur}")
-            for key in ("open", "close", "max_blobs", "track_forget", "vote_frames"):
-                if getattr(self, key) < 0:
-                    raise ValueError(f"{key}: must not be negative")
-            if self.min_area < 0 or self.track_gate <= 0:
-                raise ValueError("min_area: must not be negative" if self.min_area < 0 else "track_gate: must be positive")
+    class Params(ColorParams):
+        colors: list[str] = opt(factory=lambda: ["red", "green", "blue"])
+        size: list[int] | None = size_field([320, 240])
+        close: int = opt(0, lo=0, hi=255, doc="closing square (px): fills pinholes; 0 = off")
+        max_blobs: int = opt(8, lo=0, doc="per colour, largest first; 0 = all")
+        track_gate: float = opt(100.0, lo=1e-6, doc="px: a blob continues the nearest track within this")
+        track_forget: int = opt(10, lo=0, doc="frames a track survives unseen")
+        vote_frames: int = opt(3, lo=0, doc="majority vote window; 0 = no vote")
+        vote_min_area: float = opt(800.0, lo=0.0, doc="full-frame px^2 to count as dominant")
 
     def setup(self, ranges: tuple[thresholds.ColorRange, ...]) -> None:
         p = self.params

@@ -16,13 +16,14 @@ Each corner is a detection labelled ``corner`` with its centre; ``rank`` 0 is th
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from rovi.vision import masks
-from rovi.vision.base import Detection, Detector, as_bgr, register
+from rovi.config.fields import opt
+from rovi.vision.base import Detection, Detector, DetectorParams, as_bgr, register, size_field
 
 _SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 20, 0.03)
 
@@ -37,23 +38,14 @@ class CornersDetector(Detector):
     name = "corners"
 
     @dataclass
-    class Params:
-        max_corners: int = 50
-        quality: float = 0.01
-        min_distance: float = 10.0
-        block_size: int = 3
-        k: float = 0.04
-        size: list[int] | None = field(default_factory=lambda: [320, 240])
-        subpixel: bool = True
-
-        def __post_init__(self):
-            masks.check_size(self.size, "")
-            if self.max_corners < 1:
-                raise ValueError("max_corners: must be at least 1")
-            if not 0 < self.quality < 1:
-                raise ValueError("quality: must be between 0 and 1")
-            if self.block_size < 2:
-                raise ValueError("block_size: must be at least 2")
+    class Params(DetectorParams):
+        max_corners: int = opt(50, lo=1)
+        quality: float = opt(0.01, lo=1e-6, hi=0.999999, doc="fraction of the best corner's score")
+        min_distance: float = opt(10.0, lo=0.0, doc="px between corners")
+        block_size: int = opt(3, lo=2, hi=63, doc="px")
+        k: float = opt(0.04, lo=0.0, hi=1.0, doc="Harris k")
+        size: list[int] | None = size_field([320, 240])
+        subpixel: bool = opt(True)
 
     def __init__(self, params: "CornersDetector.Params | None" = None):
         super().__init__(params)

@@ -34,7 +34,8 @@ import numpy as np
 
 from rovi.errors import VisionError
 from rovi.vision import masks, thresholds
-from rovi.vision.base import Detection, as_bgr, register
+from rovi.config.fields import opt
+from rovi.vision.base import ColorParams, Detection, as_bgr, register
 
 SEED_STRIPS = [[0.90, 0.92, 0.7], [0.78, 0.80, 0.2], [0.66, 0.68, 0.1]]
 
@@ -53,29 +54,23 @@ class LineDetector(masks.ColorBased):
     colors_key = "color"
 
     @dataclass
-    class Params:
-        thresholds: str = "lab.yaml"
-        color: str = "black"
-        pick: list[float] | None = None
-        pick_scale: float = 0.5
-        pick_radius: int = 3
-        strips: list[list[float]] = field(default_factory=lambda: [list(s) for s in SEED_STRIPS])
-        blur: int = 3
-        open: int = 3
-        min_area: float = 30.0
+    class Params(ColorParams):
+        color: str = opt("black")
+        pick: list[float] | None = opt(None, lo=0.0, doc="[x, y] px: take the line colour from the first frame here")
+        pick_scale: float = opt(0.5, lo=1e-3, hi=10.0)
+        pick_radius: int = opt(3, lo=0)
+        strips: list[list[float]] = opt(factory=lambda: [list(s) for s in SEED_STRIPS], lo=0.0)
+        min_area: float = opt(30.0, lo=0.0, doc="full-frame px^2")
 
-        def __post_init__(self):
+        def validate(self):
             if not self.strips:
-                raise ValueError("strips: give at least one [top, bottom, weight]")
+                return [("strips", "give at least one [top, bottom, weight]")]
             for s in self.strips:
                 if len(s) != 3 or not 0 <= s[0] < s[1] <= 1 or s[2] <= 0:
-                    raise ValueError(f"strips: {s!r} is not [top, bottom, weight] with 0 <= top < bottom <= 1, weight > 0")
+                    return [("strips", f"{s!r} is not [top, bottom, weight] with 0 <= top < bottom <= 1, weight > 0")]
             if self.pick is not None and len(self.pick) != 2:
-                raise ValueError("pick: expected [x, y] in pixels")
-            if not self.pick_scale > 0 or self.pick_radius < 0:
-                raise ValueError("pick_scale: must be positive" if not self.pick_scale > 0 else "pick_radius: must not be negative")
-            if self.blur and (self.blur < 0 or self.blur % 2 == 0):
-                raise ValueError(f"blur: must be 0 or an odd kernel size, not {self.blur}")
+                return [("pick", "expected [x, y] in pixels")]
+            return []
 
     @classmethod
     def select(cls, params, locate, path):

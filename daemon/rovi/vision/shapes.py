@@ -28,7 +28,8 @@ import cv2
 import numpy as np
 
 from rovi.vision import masks
-from rovi.vision.base import Detection, as_bgr, register
+from rovi.config.fields import opt
+from rovi.vision.base import ColorParams, Detection, as_bgr, register, size_field
 from rovi.vision.color import DRAW_BGR
 
 NAMES = {3: "triangle", 4: "quadrilateral", 5: "pentagon", 6: "hexagon"}
@@ -60,23 +61,12 @@ class ShapesDetector(masks.ColorBased):
     name = "shapes"
 
     @dataclass
-    class Params:
-        thresholds: str = "lab.yaml"
-        colors: list[str] = field(default_factory=lambda: ["red", "green", "blue", "yellow"])
-        space: str | None = None
-        size: list[int] | None = field(default_factory=list)
-        blur: int = 3
-        open: int = 3
-        min_area: float = 400.0
-        epsilon: float = 0.03
-        circle_fill: float = 0.88
-
-        def __post_init__(self):
-            masks.check_size(self.size, "")
-            if not 0 < self.epsilon < 0.5:
-                raise ValueError("epsilon: must be between 0 and 0.5 (fraction of the perimeter)")
-            if not 0 < self.circle_fill <= 1:
-                raise ValueError("circle_fill: must be in (0, 1]")
+    class Params(ColorParams):
+        colors: list[str] = opt(factory=lambda: ["red", "green", "blue", "yellow"])
+        size: list[int] | None = size_field([])
+        min_area: float = opt(400.0, lo=0.0, doc="full-frame px^2")
+        epsilon: float = opt(0.03, lo=1e-3, hi=0.5, doc="approxPolyDP tolerance, fraction of the hull perimeter")
+        circle_fill: float = opt(0.88, lo=1e-3, hi=1.0, doc="area / enclosing-circle area at or above which a blob is a circle")
 
     def setup(self, ranges) -> None:
         p = self.params

@@ -33,7 +33,8 @@ import cv2
 import numpy as np
 
 from rovi.vision import masks
-from rovi.vision.base import Detection, Detector, as_bgr, register
+from rovi.config.fields import opt
+from rovi.vision.base import Detection, Detector, DetectorParams, as_bgr, kernel, register, size_field
 
 DRAW = {"red": (0, 0, 255), "yellow": (0, 220, 255), "green": (0, 200, 0), "off": (128, 128, 128)}
 
@@ -48,24 +49,21 @@ class TrafficLightDetector(Detector):
     name = "traffic_light"
 
     @dataclass
-    class Params:
-        size: list[int] | None = field(default_factory=lambda: [320, 240])
-        blur: int = 3
-        s_min: int = 100
-        v_min: int = 60
-        v_ratio: float = 0.6
-        min_area: float = 80.0
-        min_circularity: float = 0.6
-        dark_ring: float = 0.5
-        hues: dict[str, list[int]] = field(default_factory=lambda: {"red": [160, 10], "yellow": [15, 35], "green": [40, 95]})
+    class Params(DetectorParams):
+        size: list[int] | None = size_field([320, 240])
+        blur: int = kernel(3)
+        s_min: int = opt(100, lo=0, hi=255, doc="HSV saturation")
+        v_min: int = opt(60, lo=0, hi=255, doc="HSV value")
+        v_ratio: float = opt(0.6, lo=0.0, hi=1.0)
+        min_area: float = opt(80.0, lo=0.0, doc="full-frame px^2")
+        min_circularity: float = opt(0.6, lo=0.0, hi=1.0)
+        dark_ring: float = opt(0.5, lo=0.0, hi=1.0)
+        hues: dict[str, list[int]] = opt(factory=lambda: {"red": [160, 10], "yellow": [15, 35], "green": [40, 95]},
+                                         lo=0, hi=180, doc="lamp name -> [low, high] OpenCV hue")
 
-        def __post_init__(self):
-            masks.check_size(self.size, "")
-            for name, pair in self.hues.items():
-                if not (isinstance(pair, (list, tuple)) and len(pair) == 2 and all(0 <= h <= 180 for h in pair)):
-                    raise ValueError(f"hues: {name}: expected [low, high] within 0-180, got {pair!r}")
-            if not 0 <= self.s_min <= 255 or not 0 <= self.v_min <= 255 or not 0 <= self.v_ratio <= 1:
-                raise ValueError("s_min: s_min and v_min take 0-255, v_ratio 0-1")
+        def validate(self):
+            return [(f"hues.{name}", f"expected [low, high], got {pair!r}")
+                    for name, pair in self.hues.items() if len(pair) != 2]
 
     def __init__(self, params: "TrafficLightDetector.Params | None" = None):
         super().__init__(params)

@@ -30,7 +30,8 @@ import numpy as np
 
 from rovi.vision import masks
 from rovi.vision.angle import blob_detector
-from rovi.vision.base import Detection, as_bgr, register
+from rovi.config.fields import opt
+from rovi.vision.base import ColorParams, Detection, as_bgr, register, size_field
 from rovi.vision.color import DRAW_BGR, ColorBlob
 
 
@@ -47,22 +48,11 @@ class TrailDetector(masks.ColorBased):
     colors_key = "color"
 
     @dataclass
-    class Params:
-        thresholds: str = "lab.yaml"
-        color: str = "red"
-        space: str | None = None
-        seconds: float = 2.0
-        max_points: int = 64
-        size: list[int] | None = field(default_factory=lambda: [320, 240])
-        blur: int = 3
-        open: int = 3
-        min_area: float = 200.0
-
-        def __post_init__(self):
-            if not self.seconds > 0:
-                raise ValueError("seconds: must be positive")
-            if self.max_points < 2:
-                raise ValueError("max_points: must be at least 2")
+    class Params(ColorParams):
+        color: str = opt("red")
+        seconds: float = opt(2.0, lo=1e-3, doc="how long a point stays in the trail")
+        max_points: int = opt(64, lo=2)
+        size: list[int] | None = size_field([320, 240])
 
     def __init__(self, params: "TrailDetector.Params | None" = None, ranges=None,
                  clock: Callable[[], float] = time.monotonic):

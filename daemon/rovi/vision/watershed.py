@@ -23,13 +23,14 @@ neighbours do not pull aside), its area and bbox those of its watershed region. 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from rovi.vision import masks
-from rovi.vision.base import Detection, as_bgr, register
+from rovi.config.fields import opt
+from rovi.vision.base import ColorParams, Detection, as_bgr, register, size_field
 from rovi.vision.color import DRAW_BGR
 
 
@@ -47,21 +48,11 @@ class WatershedDetector(masks.ColorBased):
     colors_key = "color"
 
     @dataclass
-    class Params:
-        thresholds: str = "lab.yaml"
-        color: str = "red"
-        space: str | None = None
-        size: list[int] | None = field(default_factory=lambda: [320, 240])
-        blur: int = 3
-        open: int = 3
-        min_area: float = 200.0
-        min_distance: float = 10.0
-        min_depth: float = 3.0
-
-        def __post_init__(self):
-            masks.check_size(self.size, "")
-            if not self.min_distance > 0:
-                raise ValueError("min_distance: must be positive")
+    class Params(ColorParams):
+        color: str = opt("red")
+        size: list[int] | None = size_field([320, 240])
+        min_distance: float = opt(10.0, lo=1e-6, doc="full-frame px between touching blobs' centres")
+        min_depth: float = opt(3.0, lo=0.0, doc="px of distance-transform peak height")
 
     def setup(self, ranges) -> None:
         p = self.params
