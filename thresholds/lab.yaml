@@ -1,23 +1,25 @@
-# Hiwonder LAB thresholds (TurboPi / TonyPi lab_config.yaml), OpenCV 8-bit LAB:
-# L 0-255, A and B 0-255 with 128 neutral. Tune them with locked exposure and white balance.
+# rovi's default LAB thresholds, OpenCV 8-bit LAB: L 0-255, A and B 0-255 with 128 neutral.
+# Every colour keeps clear of the neutral axis (A, B near 128), so a grey floor, its texture,
+# JPEG chroma noise and a white-balance cast of several levels are no colour: blue needs
+# B <= 112 (Hiwonder's lab_config accepts B <= 120 with any L and A <= 146, which takes in
+# cool greys and leaves out saturated sRGB blue, A ~ 169). The kits' own tables are
+# hiwonder.yaml, robotway.yaml and manchester.yaml (see README.md).
 space: lab
 red:
-  min: [0, 150, 130]
+  min: [20, 150, 130]
   max: [255, 255, 255]
 green:
-  min: [47, 0, 135]
-  max: [255, 110, 255]
+  min: [40, 0, 130]
+  max: [255, 112, 255]
 blue:
-  min: [0, 0, 0]
-  max: [255, 146, 120]
+  min: [15, 100, 0]
+  max: [255, 220, 112]
+yellow:
+  min: [100, 100, 160]
+  max: [255, 149, 255]
 black:
   min: [0, 0, 0]
   max: [89, 255, 255]
 white:
   min: [193, 0, 0]
   max: [255, 255, 255]
-# Not in the Hiwonder set: traffic-light and circle seeds need a yellow. Sits between red
-# (A >= 150) and green (A <= 110), with the strong B of yellow paint.
-yellow:
-  min: [100, 111, 160]
-  max: [255, 149, 255]
