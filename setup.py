@@ -17,6 +17,7 @@ SHIPPED = {  # source glob (top level) -> destination inside the package
     "examples/sim/*.yaml": "rovi/data/examples/sim",
     "examples/worlds/*.yaml": "rovi/data/examples/worlds",
     "examples/scenarios/*.yaml": "rovi/data/examples/scenarios",
+    "examples/models/*.obj": "rovi/data/examples/models",
 }
 
 

@@ -200,7 +200,7 @@ def test_the_world_camera_renders_through_the_calibrated_lens(tmp_path):
 def test_obj_model_is_drawn_on_the_tag():
     frame, truth = next(_tag_frames())
     params = dict(tag_size=0.06, fx=TRUE.fx, fy=TRUE.fy, cx=TRUE.cx, cy=TRUE.cy, dist=TRUE.dist.tolist())
-    with_model = AprilTagDetector(AprilTagDetector.Params(model=str(HOUSE), **params))
+    with_model = AprilTagDetector(AprilTagDetector.Params(model="house", **params))  # the shipped one
     plain = AprilTagDetector(AprilTagDetector.Params(cube=False, **params))
     found = with_model.detect(frame)
     drawn, bare = with_model.draw(frame, found), plain.draw(frame, found)
@@ -217,6 +217,8 @@ def test_obj_errors_name_the_line(tmp_path):
     bad.write_text("v 0 0 0\nv 1 0 0\nf 1 2 3\n")
     with pytest.raises(ConfigError, match=r"bad.obj:3: obj: vertex 3 is not defined yet"):
         load_obj(bad)
+    with pytest.raises(ConfigError, match=r"rovi.yaml:3: detectors.apriltag.model: not a file nor a shipped model"):
+        load_text("detectors:\n  apriltag:\n    model: castle\n", "rovi.yaml")
     mesh = load_obj(HOUSE).fitted(0.06)
     assert np.ptp(mesh.vertices[:, 0]) == pytest.approx(0.06) and mesh.vertices[:, 2].min() == 0
 
@@ -265,3 +267,11 @@ def test_parse_board():
     for bad in ("6x6", "2x5", "nine"):
         with pytest.raises(ConfigError):
             parse_board(bad)
+
+
+def test_undistort_straightens_what_the_lens_bends():
+    frame, _ = render([Marker("apriltag", 1, 0.1, *facing_pose(0.12, 0.08, 0.5))], PINHOLE)
+    seen = TRUE.distort(frame)
+    back = TRUE.undistort(seen)
+    inner = (slice(60, 420), slice(80, 560))  # the barrel lens sees less of the pinhole frame's rim
+    assert np.mean(np.abs(back[inner].astype(int) - frame[inner])) < 0.5 * np.mean(np.abs(seen[inner].astype(int) - frame[inner]))

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import cv2
@@ -81,7 +82,7 @@ class AprilTagDetector(Detector):
         subpixel: bool = True
         max_hamming: int = 2
         cube: bool = True  # draw a cube on each tag, besides the axes
-        model: str | None = None  # a Wavefront .obj drawn on each tag instead of the cube
+        model: str | None = None  # a Wavefront .obj (or a shipped one: house) drawn on each tag instead of the cube
 
         def __post_init__(self):
             if not isinstance(self.family, str) or self.family not in APRILTAG_DICTS:
@@ -102,6 +103,10 @@ class AprilTagDetector(Detector):
                 raise ValueError("fx: fx and fy must be positive")
             if self.calibration is not None and (camera or self.dist):
                 raise ValueError("calibration: give a calibration file or fx, fy, cx, cy and dist, not both")
+            if self.calibration is not None and not Path(self.calibration).is_file():
+                raise ValueError(f"calibration: file not found: {self.calibration}")
+            if self.model is not None and not Path(_model_path(self.model)).is_file():
+                raise ValueError(f"model: not a file nor a shipped model (examples/models): {self.model}")
 
     def __init__(self, params: "AprilTagDetector.Params | None" = None):
         super().__init__(params)
@@ -120,7 +125,7 @@ class AprilTagDetector(Detector):
         if p.model is not None:
             from rovi.vision.wavefront import load_obj
 
-            self._mesh = load_obj(p.model).fitted(p.tag_size)
+            self._mesh = load_obj(_model_path(p.model)).fitted(p.tag_size)
         half = p.tag_size / 2
         # aruco's corner order (clockwise from the tag's top-left) as IPPE_SQUARE wants it.
         self._object = np.array([[-half, half, 0], [half, half, 0], [half, -half, 0], [-half, -half, 0]],
@@ -249,6 +254,18 @@ def _subpixel(gray: np.ndarray, quad: np.ndarray) -> np.ndarray:
     win = int(max(2, min(5, side / 16)))
     pts = quad.astype(np.float32).reshape(-1, 1, 2)
     return cv2.cornerSubPix(gray, pts, (win, win), (-1, -1), _SUBPIX_STOP).reshape(4, 2).astype(np.float64)
+
+
+def _model_path(model: str) -> str:
+    """A file, else a model shipped in examples/models (``house`` or ``house.obj``)."""
+    if Path(model).is_file():
+        return model
+    from rovi.resources import data_path
+
+    try:
+        return str(data_path("examples/models", model if model.endswith(".obj") else model + ".obj"))
+    except FileNotFoundError:
+        return model  # load_obj reports it as unreadable, with the name given
 
 
 def _centre(quad: np.ndarray) -> tuple[float, float]:
