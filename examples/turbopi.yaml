@@ -51,7 +51,7 @@ robot:
 
 pid:
   motor_mode: pwm              # ticks: the MCU's wheel PID holds encoder speed
-  wheel: {kp: 0.8, ki: 0.2, kd: 0.0, period_ms: 20}
+  wheel: {kp: 0.2, ki: 2.0, kd: 0.0, period_ms: 20}   # the firmware defaults: rovi bench pid
   heading: {kp: 2.5, ki: 0.0, kd: 0.15}
 
 pipeline:

@@ -10,6 +10,7 @@ from typing import Literal
 
 from rovi.config.fields import Context, opt
 from rovi.config.loader import KeyPath
+from rovi.link import messages as wire  # limits the link refuses beyond (protocol/spec.yaml), a table only
 
 # V4L2 control names (as v4l2-ctl spells them) the capture room knows how to set and read back.
 V4L2_CONTROLS = (
@@ -89,7 +90,8 @@ class CameraConfig:
 class LinkConfig:
     port: str = opt("/dev/rovi-mcu", doc="serial device, pyserial URL, 'emulator' or 'simavr'")
     baud: int | None = opt(None, lo=9600, hi=2_000_000, doc="default: the protocol's DEFAULT_BAUD")
-    link_timeout_ms: int = opt(250, lo=50, hi=5000, doc="firmware deadman: motors stop without host frames")
+    link_timeout_ms: int = opt(wire.LINK_TIMEOUT_MS, lo=wire.LINK_TIMEOUT_MIN_MS, hi=wire.LINK_TIMEOUT_MAX_MS,
+                               doc="firmware deadman: motors stop without host frames")
     encoder_period_ms: int = opt(20, lo=0, hi=1000)
     sonar_period_ms: int = opt(50, lo=0, hi=1000)
     status_period_ms: int = opt(500, lo=0, hi=10000)
@@ -104,8 +106,8 @@ class LinkConfig:
 class SteeringConfig:
     """Ackermann steering servo."""
 
-    servo: int = opt(0, lo=0, hi=7)
-    center_us: int = opt(1500, lo=500, hi=2500)
+    servo: int = opt(0, lo=0, hi=wire.MAX_SERVOS - 1)
+    center_us: int = opt(wire.SERVO_CENTER_US, lo=wire.SERVO_MIN_US, hi=wire.SERVO_MAX_US)
     us_per_rad: float = opt(1000.0, lo=-5000.0, hi=5000.0, doc="negative when the servo is mounted reversed")
     max_angle_rad: float = opt(0.5, lo=0.05, hi=1.2)
 
@@ -125,7 +127,7 @@ class RobotConfig:
     max_omega_rps: float = opt(2.0, lo=0.0, hi=50.0, doc="body turn-rate limit, rad/s")
     max_accel_mps2: float = opt(1.0, lo=0.01, hi=100.0)
     max_alpha_rps2: float = opt(8.0, lo=0.01, hi=500.0, doc="angular acceleration limit, rad/s²")
-    motor_map: list[int] = opt(factory=lambda: [0, 1], lo=0, hi=3,
+    motor_map: list[int] = opt(factory=lambda: [0, 1], lo=0, hi=wire.MAX_MOTORS - 1,
                                doc="motor channel per wheel: diff [left, right]; mecanum [fl, fr, rl, rr]")
     motor_invert: list[bool] = opt(factory=list, doc="per wheel, true when the motor is mounted reversed")
     steering: SteeringConfig = opt(factory=SteeringConfig)
@@ -159,14 +161,24 @@ class PidGains:
     d_filter_s: float = opt(0.0, lo=0.0, hi=10.0, doc="time constant of the derivative's low-pass; 0: none")
 
 
+_MILLI_MAX = 0xFFFF / 1000  # SET_PID gains are u16 thousandths
+_PERIOD = wire.SetPid.LIMITS["period_ms"]
 HOST_ONLY = ("out_limit", "rate_limit", "deadband", "friction", "d_filter_s")
 
 
 @dataclass
 class WheelPid(PidGains):
-    """The firmware's wheel-speed PID (SET_PID carries kp, ki, kd and the period only)."""
+    """The firmware's wheel-speed PID (SET_PID carries kp, ki, kd in 1/1000 as u16, and the period).
 
-    period_ms: int = opt(20, lo=1, hi=1000)
+    Defaults are the firmware's own (protocol/spec.yaml PID_DEFAULT_*): on the backends' wheel
+    they settle a 600 ticks/s step within 1 % (``rovi bench pid``)."""
+
+    kp: float = opt(wire.PID_DEFAULT_KP_MILLI / 1000, lo=0.0, hi=_MILLI_MAX, doc="PWM per tick/s of error")
+    ki: float = opt(wire.PID_DEFAULT_KI_MILLI / 1000, lo=0.0, hi=_MILLI_MAX, doc="PWM per tick of integrated error")
+    kd: float = opt(wire.PID_DEFAULT_KD_MILLI / 1000, lo=0.0, hi=_MILLI_MAX,
+                    doc="PWM per tick/s² of the measured speed's low-passed derivative")
+    period_ms: int = opt(wire.PID_DEFAULT_PERIOD_MS, lo=_PERIOD[0], hi=_PERIOD[1],
+                         doc="PID and speed-sample period")
 
     def validate(self, ctx: Context, path: KeyPath) -> None:
         base = PidGains()
@@ -178,7 +190,7 @@ class WheelPid(PidGains):
 @dataclass
 class PidConfig:
     motor_mode: Literal["pwm", "ticks"] = opt("pwm", doc="ticks: the MCU runs the wheel PID on encoder speed")
-    wheel: WheelPid = opt(factory=lambda: WheelPid(kp=0.8, ki=0.2, kd=0.0))
+    wheel: WheelPid = opt(factory=WheelPid)
     heading: PidGains = opt(factory=lambda: PidGains(kp=2.5, ki=0.0, kd=0.15),
                             doc="host PID turning toward a target (error: offset from the image centre, -1..1)")
     turn: PidGains = opt(factory=lambda: PidGains(kp=4.0, ki=0.5, kd=0.1, i_limit=0.3, out_limit=2.0,

@@ -2,7 +2,8 @@
 
 Each run opens a backend (the Python emulator or the real firmware in simavr), sends SET_PID, then
 a TICKS step to ``TARGET_TPS`` on every channel, and records ENCODERS ``ticks_per_s`` of channel 0
-as it arrives. Figures per (backend, gains): mean and σ over the window ``[SETTLE_S, SETTLE_S + HOLD_S]``
+as it arrives, on the board's clock (``t_us``): simavr under load runs slower than the wall clock,
+and the step's board time is taken as the first sample's minus the host time it took to arrive. Figures per (backend, gains): mean and σ over the window ``[SETTLE_S, SETTLE_S + HOLD_S]``
 after the step, the 10–90 % rise time and the overshoot. Figures, not pass/fail checks; the issue's
 target is mean within 5 %, σ ≤ 5 % and rise times that agree within 30 % between the backends.
 """
@@ -21,6 +22,7 @@ TARGET_TPS = 600
 SETTLE_S = 1.0
 HOLD_S = 2.0
 ENCODER_PERIOD_MS = 20
+RISE_SMOOTHING = 5  # samples in the moving average the rise time is read on
 LEGACY_GAINS = (0.8, 0.2)  # kp, ki of the examples before issue 10
 
 
@@ -41,10 +43,16 @@ class StepResponse:
 
 
 def analyse(samples: list[tuple[float, int]], target: float = TARGET_TPS) -> dict:
-    """(seconds since the step, ticks/s) → mean, σ, 10–90 % rise, overshoot."""
+    """(seconds since the step, ticks/s) → mean, σ, 10–90 % rise, overshoot.
+
+    The speed is quantised to one count per sample period (50 ticks/s at 20 ms), so the first raw
+    sample past 90 % is mostly noise; the rise is read on a centred 5-sample moving average."""
     window = [v for t, v in samples if SETTLE_S <= t <= SETTLE_S + HOLD_S]
-    t10 = next((t for t, v in samples if v >= 0.1 * target), None)
-    t90 = next((t for t, v in samples if v >= 0.9 * target), None)
+    half = RISE_SMOOTHING // 2
+    smooth = [(samples[i][0], statistics.fmean(v for _, v in samples[max(0, i - half):i + half + 1]))
+              for i in range(len(samples))]
+    t10 = next((t for t, v in smooth if v >= 0.1 * target), None)
+    t90 = next((t for t, v in smooth if v >= 0.9 * target), None)
     mean = statistics.fmean(window) if window else 0.0
     sigma = statistics.pstdev(window) if len(window) > 1 else 0.0
     peak = max((v for _, v in samples), default=0)
@@ -60,11 +68,19 @@ def step_response(backend: str, kp: float, ki: float, kd: float, period_ms: int 
     samples: list[tuple[float, int]] = []
     lock = threading.Lock()
     step_at = [0.0]
+    board_step = [None]  # board seconds of the step
 
     def hook(frame, t: float) -> None:
         if isinstance(frame.msg, m.Encoders) and step_at[0] and frame.msg.wheels:
+            board_t = frame.msg.t_us / 1e6
             with lock:
-                samples.append((t - step_at[0], frame.msg.wheels[0].ticks_per_s))
+                if board_step[0] is None:
+                    board_step[0] = board_t - (t - step_at[0])
+                samples.append((board_t - board_step[0], frame.msg.wheels[0].ticks_per_s))
+
+    def board_elapsed() -> float:
+        with lock:
+            return samples[-1][0] if samples else 0.0
 
     try:
         robot.session.add_frame_hook(hook)
@@ -74,8 +90,8 @@ def step_response(backend: str, kp: float, ki: float, kd: float, period_ms: int 
         count = robot.identify.motors
         step_at[0] = time.monotonic()
         robot.set_motors([target] * count, mode=m.MotorMode.TICKS)
-        end = step_at[0] + SETTLE_S + HOLD_S + 0.05
-        while time.monotonic() < end:
+        give_up = step_at[0] + 5 * (SETTLE_S + HOLD_S)
+        while board_elapsed() < SETTLE_S + HOLD_S + 0.05 and time.monotonic() < give_up:
             # Keep the command fresh well inside the deadman, as the daemon's actuator does.
             time.sleep(0.1)
             robot.set_motors([target] * count, mode=m.MotorMode.TICKS)
