@@ -21,7 +21,7 @@ EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rovi", description="camera robot daemon and tools")
-    parser.add_argument("--version", action="version", version=f"rovi {__version__}")
+    parser.add_argument("-V", "--version", action="version", version=f"rovi {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
         # Each sub-command module is imported only to register its arguments; heavy imports

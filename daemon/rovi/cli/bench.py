@@ -6,27 +6,38 @@ import argparse
 import importlib
 import json
 
-# target -> module with run(args) -> dict; imported only when that target runs
+from rovi.cli.common import number
+
+# target -> (module with run(args) -> dict, imported only when that target runs; the flags it reads)
 TARGETS = {
-    "link": "rovi.link.bench",
-    "firmware": "rovi.link.simavr_bench",
-    "vision": "rovi.vision.bench",
-    "pipeline": "rovi.service.bench",
-    "world": "rovi.world.bench",
-    "pid": "rovi.link.pid_bench",
+    "link": ("rovi.link.bench", ("frames",)),
+    "firmware": ("rovi.link.simavr_bench", ("frames", "seconds", "baud")),
+    "vision": ("rovi.vision.bench", ("frames", "seconds")),
+    "pipeline": ("rovi.service.bench", ("frames", "seconds")),
+    "world": ("rovi.world.bench", ("frames",)),
 }
+MIN_FRAMES = {"pipeline": 1000}  # fewer frames than this give no stable percentile
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("bench", help="run a benchmark and print its figures")
+    parser = sub.add_parser("bench", help="run a benchmark and print its figures",
+                            description="Each target prints its figures as one JSON object (never pass/fail). "
+                            "A target accepts only the flags it uses.")
     targets = parser.add_subparsers(dest="target", metavar="TARGET", required=True)
-    for name, module_name in TARGETS.items():
+    for name, (module_name, flags) in TARGETS.items():
         tparser = targets.add_parser(name, help=f"benchmark the {name}")
         tparser.add_argument("--json", action="store_true", help="print one JSON object (default: indented)")
-        tparser.add_argument("--frames", type=int, default=None, help="frames or iterations to time")
-        tparser.add_argument("--seconds", type=float, default=None, help="duration of timed runs")
-        tparser.add_argument("--baud", type=int, action="append", default=None, help="baud rate(s)")
-        tparser.set_defaults(func=_run, module_name=module_name)
+        if "frames" in flags:
+            lo = MIN_FRAMES.get(name, 1)
+            tparser.add_argument("--frames", type=number(int, lo), default=None,
+                                 help=f"frames or iterations to time (at least {lo})")
+        if "seconds" in flags:
+            tparser.add_argument("--seconds", type=number(float, 0, 3600, lo_open=True), default=None,
+                                 help="duration of timed runs")
+        if "baud" in flags:
+            tparser.add_argument("--baud", type=number(int, 300, 4_000_000), action="append", default=None,
+                                 help="baud rate (repeat for several)")
+        tparser.set_defaults(func=_run, module_name=module_name, frames=None, seconds=None, baud=None)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -8,7 +8,10 @@ from rovi.config import DEFAULT_PATH
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("check", help="validate a config file (opens nothing)")
+    parser = sub.add_parser("check", help="validate a config file (opens nothing)",
+                            description="Validate a daemon config as rovi run would, without opening the camera "
+                            "or the link: exit 0 with a one-line summary, or exit 2 with every problem as "
+                            "file:line: key: what is wrong.")
     parser.add_argument("-c", "--config", default=DEFAULT_PATH, help=f"config file (default {DEFAULT_PATH})")
     parser.set_defaults(func=_check)
 

@@ -31,9 +31,9 @@ def number(kind: type = float, lo: float | None = None, hi: float | None = None,
             raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
         below = lo is not None and (value <= lo if lo_open else value < lo)
         if below or (hi is not None and value > hi):
-            left = "(" if lo_open else "["
-            raise argparse.ArgumentTypeError(
-                f"{text} is outside {left}{'' if lo is None else f'{lo:g}'}, {'' if hi is None else f'{hi:g}'}]")
+            bound = [f"{'>' if lo_open else '>='} {lo:g}"] if lo is not None else []
+            bound += [f"<= {hi:g}"] if hi is not None else []
+            raise argparse.ArgumentTypeError(f"{text}: must be {' and '.join(bound)}")
         return value
 
     parse.__name__ = kind.__name__  # argparse names the type in its own messages

@@ -10,18 +10,23 @@ import argparse
 import json
 import sys
 
+from rovi.cli.common import number
 from rovi.config import DEFAULT_PATH
 
 DEMO_SECONDS = 8.0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("run", help="run the daemon (systemd: Type=notify)")
+    parser = sub.add_parser("run", help="run the daemon (systemd: Type=notify)",
+                            description="Run the daemon: validate the config completely (exit 2 on any problem, "
+                            "before anything is opened), open the camera and the MCU link, then run the detectors "
+                            "and behaviours until SIGTERM/SIGINT or --duration. --demo runs the shipped demo "
+                            "config with no hardware and prints a JSON summary at the end.")
     source = parser.add_mutually_exclusive_group()
     source.add_argument("-c", "--config", default=None, help=f"config file (default {DEFAULT_PATH})")
     source.add_argument("--demo", action="store_true",
                         help="run the shipped demo config (synthetic camera, built-in emulator) and exit")
-    parser.add_argument("--duration", type=float, default=None,
+    parser.add_argument("--duration", type=number(float, 0, lo_open=True), default=None,
                         help=f"stop after this many seconds (default: forever; --demo: {DEMO_SECONDS:g})")
     parser.add_argument("--print", action="store_true",
                         help="print the report behaviour's JSON lines (what the detectors see) to stdout; "
@@ -52,9 +57,6 @@ def _run(args: argparse.Namespace) -> int:
     path = str(data_path("examples", "demo.yaml")) if args.demo else (args.config or DEFAULT_PATH)
     config = load_config(path)
     duration = args.duration if args.duration is not None else (DEMO_SECONDS if args.demo else None)
-    if duration is not None and duration <= 0:
-        print("rovi run: --duration must be > 0", file=sys.stderr)
-        return 2
     if args.print:
         enable_print(config, sys.stdout)
     logs.setup(config.logging.level, "stderr" if args.demo else config.logging.target)

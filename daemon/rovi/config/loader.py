@@ -35,7 +35,12 @@ class Source:
         return f"{self.name}:{self.lines.get(path, 1)}"
 
 
-def _walk(node: yaml.Node, path: KeyPath, src: Source) -> None:
+def _walk(node: yaml.Node, path: KeyPath, src: Source, inside: frozenset[int] = frozenset()) -> None:
+    if id(node) in inside:  # an alias inside its own anchor: the value would contain itself
+        raise ConfigError(f"{src.name}:{node.start_mark.line + 1}: {_dotted(path)}: "
+                          "an alias refers to its own anchor (the value would contain itself)")
+    if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
+        inside = inside | {id(node)}
     if isinstance(node, yaml.MappingNode):
         seen: set[Any] = set()
         for key_node, value_node in node.value:
@@ -45,12 +50,12 @@ def _walk(node: yaml.Node, path: KeyPath, src: Source) -> None:
                 src.problems.append(f"{src.name}:{key_node.start_mark.line + 1}: {_dotted(key_path)}: duplicate key")
             seen.add(key)
             src.lines[key_path] = key_node.start_mark.line + 1
-            _walk(value_node, key_path, src)
+            _walk(value_node, key_path, src, inside)
     elif isinstance(node, yaml.SequenceNode):
         for index, item in enumerate(node.value):
             item_path = path + (index,)
             src.lines[item_path] = item.start_mark.line + 1
-            _walk(item, item_path, src)
+            _walk(item, item_path, src, inside)
 
 
 def _dotted(path: KeyPath) -> str:
