@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import cv2
@@ -9,6 +10,8 @@ import numpy as np
 
 from rovi.capture import FrameSource, Pacer
 from rovi.errors import CaptureError
+
+log = logging.getLogger("rovi.capture")
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".pgm")
 
@@ -58,17 +61,24 @@ class ImageDirSource(FrameSource):
     def open(self) -> None:
         self._files = self._list()
         self._index = 0
+        self._skipped: set[Path] = set()
         self._pacer = Pacer(self.cfg.fps, self.cfg.realtime)
 
     def read(self) -> np.ndarray:
         self._pacer.wait()
-        if self._index >= len(self._files):
-            if not self.cfg.loop:
-                raise CaptureError(f"image folder {self.cfg.path}: no more images")
-            self._files, self._index = self._list(), 0
-        path = self._files[self._index]
-        self._index += 1
-        frame = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if frame is None:
-            raise CaptureError(f"cannot read image {path}")
-        return frame
+        # One unreadable file is skipped (warned about once), not a lost camera: raising here made the
+        # capture thread reopen the folder and start again at its first file, for ever.
+        for _ in range(len(self._files) + 1):
+            if self._index >= len(self._files):
+                if not self.cfg.loop:
+                    raise CaptureError(f"image folder {self.cfg.path}: no more images")
+                self._files, self._index = self._list(), 0
+            path = self._files[self._index]
+            self._index += 1
+            frame = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            if frame is not None:
+                return frame
+            if path not in self._skipped:
+                self._skipped.add(path)
+                log.warning("images %s: skipping %s: not a readable image", self.cfg.path, path.name)
+        raise CaptureError(f"image folder {self.cfg.path}: no readable images")
