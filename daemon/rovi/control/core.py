@@ -246,7 +246,7 @@ class ControlCore:
                 raise ControlError("color: no configured behaviour follows a colour", "color")
             for d in self.daemon.pool.detectors:
                 if d.name == "color" and is_colour(d):
-                    self.tuner.file(str(self.tuner.path_of(d))).get(color)  # refuses a colour the file lacks
+                    self.tuner.file_of(d).get(color)  # refuses a colour the file lacks
                     if color not in d.params.colors:
                         self.tuner.select(d, list(d.params.colors) + [color])
             for b in followers:

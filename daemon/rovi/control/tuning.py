@@ -130,7 +130,8 @@ class Tuner:
     def __init__(self, pool, base_dir: Path):
         self.pool = pool
         self.base_dir = base_dir
-        self.files: dict[Path, ThresholdFile] = {}
+        self.files: dict[Path, ThresholdFile] = {}  # by the path found at start
+        self._named: dict[str, ThresholdFile] = {}  # by a detector's ``thresholds`` parameter
         self._lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
         self._pending = False
@@ -139,14 +140,18 @@ class Tuner:
         self.applied = 0  # the generation the running detectors reflect
         for d in pool.detectors:
             if isinstance(d, masks.ColorBased):
-                path = self.path_of(d)
-                if path not in self.files:
-                    self.files[path] = ThresholdFile(path, thresholds.load(path), base_dir)
+                name = d.params.thresholds
+                if name not in self._named:
+                    # resolved once: after a save next to the config the name would find that copy
+                    path = thresholds.resolve(name, base_dir).resolve()
+                    if path not in self.files:
+                        self.files[path] = ThresholdFile(path, thresholds.load(path), base_dir)
+                    self._named[name] = self.files[path]
         self._worker = threading.Thread(target=self._run, name="control-reload", daemon=True)
         self._worker.start()
 
-    def path_of(self, detector) -> Path:
-        return thresholds.resolve(detector.params.thresholds, self.base_dir).resolve()
+    def file_of(self, detector) -> ThresholdFile:
+        return self._named[detector.params.thresholds]
 
     def file(self, name: str | None = None) -> ThresholdFile:
         if not self.files:
@@ -154,14 +159,14 @@ class Tuner:
         if name is None:
             return next(iter(self.files.values()))
         for path, f in self.files.items():
-            if name in (str(path), path.name):
+            if name in (str(path), path.name, str(f.save_path)):
                 return f
         raise ControlError(f"file: {name!r} is not used by a detector (used: {', '.join(p.name for p in self.files)})",
                            "file")
 
     def users(self, f: ThresholdFile, color: str) -> list[str]:
         """Detectors that select ``color`` from ``f``."""
-        return [d.name for d in self.pool.detectors if is_colour(d) and self.path_of(d) == f.path and color in _selected(d)]
+        return [d.name for d in self.pool.detectors if is_colour(d) and self.file_of(d) is f and color in _selected(d)]
 
     # ------------------------------------------------------------------ edits
 
@@ -217,7 +222,7 @@ class Tuner:
 
     def select(self, detector, colors: list[str]) -> None:
         """Let ``detector`` find ``colors`` too (the target colour); rebuilt like an edit."""
-        f = self.files[self.path_of(detector)]
+        f = self.file_of(detector)
         for c in colors:
             f.get(c)
         if len(colors) > MAX_COLORS:
@@ -255,7 +260,7 @@ class Tuner:
                     if is_colour(d):
                         real = d.current if isinstance(d, _Placeholder) else d
                         params = d.params
-                        f = self.files[self.path_of(real)]
+                        f = self.file_of(real)
                         plans.append((d, real, params, tuple(f.colors[c] for c in _selected_params(real, params))))
             built = []
             for d, real, params, ranges in plans:

@@ -1,0 +1,77 @@
+"""The daemon in this process on the built-in emulator and the synthetic camera, with its control core.
+
+One daemon per module (starting one costs a second or two); ``core`` puts the control state back
+(running, no e-stop, every behaviour on with its config parameters, no leases) before each test.
+"""
+
+import dataclasses
+import threading
+
+import pytest
+
+from rovi.config import load_text
+from rovi.control.core import Who
+from rovi.link.control import wait_until
+from rovi.service.daemon import Daemon
+
+CONFIG = """
+camera:
+  source: synthetic
+  width: 320
+  height: 240
+  fps: 20
+  synthetic: {ball: red, x: 0.8, vx: 0.0, radius: 30}
+detectors:
+  color: {colors: [red], min_area: 100}
+behaviours:
+  sonar_stop: {stop_mm: 150}
+  color_track: {color: red}
+link: {port: emulator}
+pipeline: {workers: 1, tick_hz: 20}
+stats: {interval_s: 5}
+logging: {target: stderr}
+control: {socket: null}
+"""
+
+ME = Who("test", "pytest")
+
+
+def start_daemon(tmp_path, extra: str = ""):
+    config = load_text(CONFIG + extra, str(tmp_path / "rovi.yaml"))
+    daemon = Daemon(config)
+    daemon.start()
+    thread = threading.Thread(target=daemon.run, daemon=True)
+    thread.start()
+    return daemon, thread
+
+
+def stop_daemon(daemon, thread):
+    daemon.request_stop("test")
+    thread.join(10)
+    assert not thread.is_alive(), "the daemon did not stop within 10 s"
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    daemon, thread = start_daemon(tmp_path_factory.mktemp("control"))
+    assert wait_until(lambda: daemon.pipeline.latest is not None, 10)
+    yield daemon
+    stop_daemon(daemon, thread)
+
+
+@pytest.fixture
+def core(served):
+    c = served.control.core
+    c.resume(ME)
+    c.run(ME, True)
+    for lease in list(c.leases):
+        c.release(ME, lease)
+    for b in c.all:
+        c.enable(ME, b.name)
+    for configured in served.config.behaviours:  # the instances the config made: its parameters
+        c.set(ME, configured.name, dataclasses.asdict(configured.params))
+    return c
+
+
+def turning(daemon) -> bool:
+    return any(daemon.robot.backend.state()["motors"])
