@@ -1,4 +1,9 @@
-"""Turn toward the largest blob of one colour; propose nothing (so the robot stops) when it is gone."""
+"""Turn toward a blob of one colour; propose nothing (so the robot stops) when it is gone.
+
+The target is the largest blob when the behaviour starts, then the blob that continues its track
+(the colour detector's ``track_id``: nearest within ``track_gate``, 100 px as in the kits) for as
+long as that track lives, not whichever blob is largest in each frame (``TargetLock``).
+"""
 
 from __future__ import annotations
 
@@ -9,6 +14,9 @@ from rovi.motion.behaviour import TRACKING, Behaviour, Perception, Proposal
 from rovi.motion.behaviours import register
 from rovi.motion.pid import Pid
 from rovi.vision.base import Detection
+from rovi.vision.color import ColorDetector
+
+DEFAULT_DETECTOR_COLORS = ColorDetector.Params().colors
 
 
 def blob_size(d: Detection) -> float:
@@ -24,6 +32,37 @@ def blob_size(d: Detection) -> float:
     return 0.0
 
 
+class TargetLock:
+    """Follow one track: the largest blob starts it, then the blob with its ``track_id`` is the
+    target. While that track is missing (up to ``patience`` new frames) there is no target rather
+    than another blob; after that the largest blob starts a new lock. Detections without a track
+    id (0) are simply the largest."""
+
+    def __init__(self, patience: int):
+        self.patience = patience
+        self.reset()
+
+    def reset(self) -> None:
+        self.track_id: int | None = None
+        self.missed = 0
+        self._frame_t: float | None = None
+
+    def pick(self, found: list[Detection], frame_t: float | None) -> Detection | None:
+        new_frame, self._frame_t = frame_t != self._frame_t, frame_t
+        if self.track_id:
+            same = [d for d in found if getattr(d, "track_id", 0) == self.track_id]
+            if same:
+                self.missed = 0
+                return max(same, key=blob_size)
+            if new_frame:
+                self.missed += 1
+            if self.missed <= self.patience:
+                return None
+        target = max(found, key=blob_size, default=None)
+        self.track_id, self.missed = (getattr(target, "track_id", 0) if target is not None else None), 0
+        return target
+
+
 @register
 class ColorTrack(Behaviour):
     name = "color_track"
@@ -37,11 +76,12 @@ class ColorTrack(Behaviour):
         deadband: float = opt(0.05, lo=0.0, hi=0.5, doc="centre offset (-1..1) treated as straight ahead")
         forward_mps: float = opt(0.0, lo=-5.0, hi=5.0, doc="drive toward the blob at this speed while turning")
         near_area: float = opt(0.25, lo=0.0, hi=1.0, doc="fraction of the frame: closer than this, stop driving")
+        lost_frames: int = opt(10, lo=0, hi=1000, doc="frames the followed track may be missing before another blob is taken")
 
     @classmethod
     def check_detectors(cls, params, detectors, ctx, path) -> None:
         section = detectors.get("color") or {}
-        colors = section.get("colors", ["red", "green", "blue"]) if isinstance(section, dict) else []
+        colors = section.get("colors", DEFAULT_DETECTOR_COLORS) if isinstance(section, dict) else []
         if isinstance(colors, list) and params.color not in colors:
             ctx.problem(path + ("color",), f"{params.color!r} is not among detectors.color.colors {colors}")
 
@@ -49,18 +89,24 @@ class ColorTrack(Behaviour):
         super().__init__(params, env)
         self.pid = Pid(env.pid.heading)
         self._last_t: float | None = None
+        self.lock = TargetLock(params.lost_frames)
 
     def reset(self) -> None:
         self.pid.reset()
         self._last_t = None
+        self.lock.reset()
 
     def propose(self, p: Perception) -> Proposal | None:
         blobs = [d for d in p.by("color", self.params.color)
                  if getattr(d, "kind", "blob") == "blob" and d.center is not None and blob_size(d) >= self.params.min_area]
-        if not p.vision_ok or not blobs or p.frame_size is None:
+        if not p.vision_ok or p.frame_size is None:
             self.reset()
             return None
-        target = max(blobs, key=blob_size)
+        target = self.lock.pick(blobs, p.frame_t)
+        if target is None:  # gone (or its track is missing for a frame or two): stop, keep the lock
+            self.pid.reset()
+            self._last_t = None
+            return None
         width, height = p.frame_size
         error = (target.center[0] - width / 2) / (width / 2)  # -1 left edge .. +1 right edge
         if abs(error) < self.params.deadband:

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 from rovi.config.fields import opt
 from rovi.motion.behaviour import TRACKING, Behaviour, Beep, Perception, Proposal
 from rovi.motion.behaviours import register
-from rovi.vision.color import ColorBlob
+from rovi.vision.color import ColorBlob, ColorDetector
 
 REF_SIZE = (320, 240)  # the kits state pixel areas at this processing size
-DEFAULT_DETECTOR_COLORS = ["red", "green", "blue"]  # the color detector's default
+DEFAULT_DETECTOR_COLORS = ColorDetector.Params().colors  # the color detector's default
 COLOR_RGB = {"red": (255, 0, 0), "green": (0, 255, 0), "blue": (0, 0, 255), "yellow": (255, 200, 0),
              "white": (255, 255, 255), "black": (0, 0, 0), "none": (0, 0, 0)}
 

@@ -14,6 +14,8 @@ that is integrated into the pulse, at most ``max_step_us`` per frame and within 
 run once per new frame so a repeated tick does not move the camera twice on the same picture.
 A lost blob is held for ``hold_s`` (servos still, chassis stopped), then searched for toward the
 side it left by, and given up ``give_up_s`` after it was last seen (servos back to centre).
+The blob followed is the one continuing the detector's track (``track_id``) while that lives, not the
+largest of each frame (``color_track.TargetLock``).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from rovi.config.fields import opt
 from rovi.config.schema import PidGains
 from rovi.motion.behaviour import TRACKING, Behaviour, Perception, Proposal
 from rovi.motion.behaviours import register
-from rovi.motion.behaviours.color_track import blob_size
+from rovi.motion.behaviours.color_track import TargetLock, blob_size
 from rovi.motion.behaviours.color_warning import check_colors
 from rovi.motion.pid import Pid
 from rovi.vision.color import ColorBlob
@@ -106,6 +108,7 @@ class Track(Behaviour):
         far_area: float = opt(0.02, lo=0.0, hi=1.0, doc="mecanum: smaller share of the frame area -> forward")
         near_area: float = opt(0.08, lo=0.0, hi=1.0, doc="mecanum: larger share of the frame area -> back")
         x_band: float = opt(0.3, lo=0.0, hi=1.0, doc="mecanum: |x offset| (-1..1) beyond this -> slide sideways")
+        lost_frames: int = opt(10, lo=0, hi=1000, doc="frames the followed track may be missing before another blob is taken")
         band_speed_mps: float = opt(0.15, lo=0.0, hi=5.0, doc="mecanum: speed of each band move")
         hold_s: float = opt(0.5, lo=0.0, hi=60.0, doc="lost: hold still this long ...")
         give_up_s: float = opt(5.0, lo=0.0, hi=600.0, doc="... search until this long after it was last seen, then give up")
@@ -143,6 +146,7 @@ class Track(Behaviour):
     def reset(self) -> None:
         for pid in (self.pan_pid, self.tilt_pid, self.heading_pid, self.distance_pid):
             pid.reset()
+        self.lock = TargetLock(self.params.lost_frames)
         self.state = "idle"  # idle | track | hold | search | gave_up
         self._seen_t: float | None = None
         self._frame_t: float | None = None
@@ -167,7 +171,7 @@ class Track(Behaviour):
     def _target(self, p: Perception) -> ColorBlob | None:
         found = [d for d in p.detections if isinstance(d, ColorBlob) and d.detector == "color"
                  and d.color == self.params.color and d.center is not None and blob_size(d) >= self.params.min_area]
-        return max(found, key=blob_size, default=None)
+        return self.lock.pick(found, p.frame_t)
 
     def _follow(self, b: ColorBlob, p: Perception, dt: float) -> None:
         """One control step on a new frame: servos and the chassis command."""
