@@ -77,7 +77,7 @@ class CirclesDetector(masks.ColorBased):
 
     def detect(self, frame: np.ndarray) -> list[CircleDetection]:
         p = self.params
-        small, boxes = self.masks.regions(as_bgr(frame), margin=4)
+        small, boxes = self.masks.regions(self.colour_frame(frame), margin=4)
         scale = (small.scale_x + small.scale_y) / 2
         found: list[CircleDetection] = []
         for name, (box, x0, y0) in boxes.items():

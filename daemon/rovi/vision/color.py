@@ -1,6 +1,7 @@
 """Colour blobs: named LAB/HSV thresholds, per-blob geometry, tracking and a majority vote.
 
-Config (``detectors.color``), defaults are the Hiwonder seed's::
+Config (``detectors.color``); the defaults are the Hiwonder seed's, with rovi's own ``lab.yaml``
+(which keeps grey out of every colour; the kit's table is ``hiwonder.yaml``)::
 
     color:
       thresholds: lab.yaml     # a thresholds file (next to the config, or a shipped set)
@@ -88,7 +89,7 @@ class ColorDetector(masks.ColorBased):
 
     def detect(self, frame: np.ndarray) -> list[Detection]:
         p = self.params
-        small = masks.shrink(as_bgr(frame), self.size, p.blur)
+        small = masks.shrink(self.colour_frame(frame), self.size, p.blur)
         regions = masks.colour_regions(self.classifier, small.image, p.open, p.close)
         found: list[Detection] = []
         for name, (box, x0, y0) in zip(self.classifier.names, regions):

@@ -10,6 +10,7 @@ masks are bit-for-bit those of the seed's ``cvtColor`` + ``inRange``.
 from __future__ import annotations
 
 import functools
+import logging
 import threading
 import types
 import weakref
@@ -22,9 +23,10 @@ import numpy as np
 
 from rovi.errors import ConfigError
 from rovi.vision import thresholds
-from rovi.vision.base import Detector, params_from_dict
+from rovi.vision.base import Detector, as_bgr, params_from_dict
 from rovi.vision.thresholds import MAX_COLORS, ColorRange
 
+log = logging.getLogger("rovi.vision")
 _CONVERSION = {"lab": cv2.COLOR_BGR2LAB, "hsv": cv2.COLOR_BGR2HSV}
 
 
@@ -389,6 +391,22 @@ class ColorBased(Detector):
 
     def setup(self, ranges: tuple[ColorRange, ...] | None) -> None:
         raise NotImplementedError
+
+    def colour_frame(self, frame: np.ndarray) -> np.ndarray:
+        """``as_bgr(frame)``, warning once per detector when a greyscale frame can never show
+        some of its colours (a grey pixel is never red): finding nothing is then not news."""
+        bgr = as_bgr(frame)
+        grey_input = frame.ndim == 2 or frame.shape[2] == 1
+        if grey_input and not getattr(self, "_warned_grey", False) and self.classifier is not None:
+            self._warned_grey = True
+            grey = np.arange(256, dtype=np.int64)
+            seen = np.bitwise_or.reduce(self.classifier.table[grey << 16 | grey << 8 | grey])
+            missing = [n for n in self.classifier.names if not seen & self.classifier.bit(n)]
+            if missing:
+                log.warning("%s: the frame is greyscale (%s), so %s can never be found in it; "
+                            "colour detection needs a colour camera or image", self.name,
+                            "x".join(str(n) for n in frame.shape), ", ".join(missing))
+        return bgr
 
     def prepare(self) -> None:
         if self.classifier is not None:

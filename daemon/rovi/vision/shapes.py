@@ -75,7 +75,7 @@ class ShapesDetector(masks.ColorBased):
 
     def detect(self, frame: np.ndarray) -> list[ShapeDetection]:
         p = self.params
-        small, boxes = self.masks.regions(as_bgr(frame))
+        small, boxes = self.masks.regions(self.colour_frame(frame))
         sx, sy = small.scale_x, small.scale_y
         found = []
         for name, (box, x0, y0) in boxes.items():

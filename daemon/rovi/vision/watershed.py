@@ -61,7 +61,7 @@ class WatershedDetector(masks.ColorBased):
 
     def detect(self, frame: np.ndarray) -> list[WatershedDetection]:
         p = self.params
-        small, by_color = self.masks(as_bgr(frame))
+        small, by_color = self.masks(self.colour_frame(frame))
         mask = cv2.threshold(by_color[p.color], 0, 255, cv2.THRESH_BINARY)[1]
         if not cv2.countNonZero(mask):
             return []
