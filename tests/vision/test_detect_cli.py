@@ -149,7 +149,7 @@ def test_qr_make_then_read_back(tmp_path):
     made = rovi("qr", "make", "forward 20 cm", "-o", target, "--scale", "6", "--border", "2", "--error", "h")
     assert made.returncode == 0, made.stderr
     info = json.loads(made.stdout)
-    assert info["error"] == "H"
+    assert info["error_correction"] == "H"
     image = cv2.imread(str(target), cv2.IMREAD_GRAYSCALE)
     assert image.shape[0] == (info["modules"] + 4) * 6
     (record,) = lines(rovi("qr", "read", target))

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from rovi.errors import ConfigError
 
 ERROR_LEVELS = ("L", "M", "Q", "H")
+MAX_BYTES = {"L": 2953, "M": 2331, "Q": 1663, "H": 1273}  # byte-mode capacity of version 40 (ISO/IEC 18004)
+OUTPUT_FORMATS = ("png", "svg", "pdf", "eps", "txt", "xbm", "xpm", "pam", "pbm", "ppm", "tex", "ans")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,15 +39,28 @@ def run_make(args: argparse.Namespace) -> int:
         raise ConfigError("--scale: must be at least 1 pixel per module")
     if args.border < 0:
         raise ConfigError("--border: must not be negative")
+    if not args.text:
+        raise ConfigError("TEXT: empty (a QR code needs a payload)")
+    try:
+        size = len(args.text.encode("utf-8"))
+    except UnicodeEncodeError as exc:  # argv bytes the locale could not decode
+        raise ConfigError("TEXT: not valid UTF-8") from exc
+    suffix = Path(args.output).suffix.lower().lstrip(".")
+    if suffix not in OUTPUT_FORMATS:
+        raise ConfigError(f"--output {args.output}: give a file name ending in one of "
+                          f"{', '.join('.' + f for f in OUTPUT_FORMATS)}")
     try:
         code = segno.make_qr(args.text, error=args.error.lower(), boost_error=False)
     except segno.DataOverflowError as exc:
-        raise ConfigError(f"TEXT: too long for a QR code at error level {args.error}: {exc}") from exc
+        hint = "" if args.error == "L" else "; --error L holds the most"
+        raise ConfigError(f"TEXT: {size} bytes is too long for a QR code at error level {args.error} (at most "
+                          f"{MAX_BYTES[args.error]} bytes, version 40){hint}") from exc
     try:
         code.save(args.output, scale=args.scale, border=args.border)
     except (OSError, ValueError) as exc:
         raise ConfigError(f"--output {args.output}: {exc}") from exc
-    print(json.dumps({"file": args.output, "version": code.version, "error": code.error,
+    # "error" in rovi's JSON means a failure (docs/cli.md): the level is "error_correction".
+    print(json.dumps({"file": args.output, "version": code.version, "error_correction": code.error,
                       "modules": code.symbol_size(scale=1, border=0)[0]}))
     return 0
 
