@@ -119,7 +119,7 @@ def test_boxed_in_it_stops_and_says_so_then_goes_when_the_way_clears():
 
 def test_no_sonar_means_stop():
     p = avoid().propose(Perception(t=0.0, sonar_mm=None))
-    assert p.stop and p.reason == "no sonar reading: stopped"
+    assert p.stop and p.reason == "sonar: no reading: stopped"
 
 
 def test_params_are_checked():

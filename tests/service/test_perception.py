@@ -11,9 +11,10 @@ from rovi.service.pipeline import Pipeline
 from rovi.service.stats import PipelineStats
 
 
-def perceive(sonar):
-    robot = SimpleNamespace(sonar=sonar, encoders=None, state="up")
-    pipe = Pipeline(LatestSlot(), None, [], None, SimpleNamespace(robot=robot), PipelineStats(), PipelineConfig())
+def perceive(sonar, announced=1, source=None):
+    robot = SimpleNamespace(sonar=sonar, encoders=None, state="up", identify=SimpleNamespace(sonar=announced))
+    pipe = Pipeline(LatestSlot(), None, [], None, SimpleNamespace(robot=robot), PipelineStats(), PipelineConfig(),
+                    sonar_source=source)
     return pipe._perceive(time.monotonic(), True)
 
 
@@ -28,3 +29,20 @@ def test_stale_or_faulty_readings_are_nothing():
     assert perceive(Telemetry(m.Sonar(t_ms=10, mm=420, status=m.SonarStatus.OK), old)).sonar_t is None
     bad = perceive(Telemetry(m.Sonar(t_ms=10, mm=0, status=m.SonarStatus.TIMEOUT), time.monotonic()))
     assert bad.sonar_mm is None and bad.sonar_t is None
+
+
+def test_a_board_that_announced_a_sonar_makes_its_absence_a_fault_with_a_reason():
+    bad = perceive(Telemetry(m.Sonar(t_ms=10, mm=0, status=m.SonarStatus.TIMEOUT), time.monotonic()))
+    assert bad.sonar_expected and bad.sonar_fault == m.SONARSTATUS_TEXT[m.SonarStatus.TIMEOUT]
+    silent = perceive(None)
+    assert silent.sonar_expected and silent.sonar_fault == "no reading yet"
+    none = perceive(None, announced=0)
+    assert not none.sonar_expected and none.sonar_mm is None
+
+
+def test_a_host_i2c_sonar_replaces_the_mcus_telemetry_and_is_always_expected():
+    t = time.monotonic()
+    mcu = Telemetry(m.Sonar(t_ms=10, mm=420, status=m.SonarStatus.OK), t)
+    host = SimpleNamespace(sonar=Telemetry(m.Sonar(t_ms=99, mm=777, status=m.SonarStatus.OK), t))
+    p = perceive(mcu, announced=0, source=host)
+    assert (p.sonar_mm, p.sonar_expected) == (777, True)

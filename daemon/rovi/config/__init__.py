@@ -15,7 +15,7 @@ from typing import Any
 from rovi.config.fields import Context, build, is_invalid
 from rovi.config.loader import Source, load_file, parse_text
 from rovi.config.schema import (CameraConfig, ControlConfig, LinkConfig, LoggingConfig, PidConfig, PipelineConfig,
-                                RobotConfig, StatsConfig, WebConfig)
+                                RobotConfig, SonarConfig, StatsConfig, WebConfig)
 from rovi.errors import ConfigError
 
 DEFAULT_PATH = "/etc/rovi/rovi.yaml"
@@ -28,10 +28,11 @@ SECTIONS: dict[str, type] = {
     "logging": LoggingConfig,
     "stats": StatsConfig,
     "pipeline": PipelineConfig,
+    "sonar": SonarConfig,
     "control": ControlConfig,
     "web": WebConfig,
 }
-TOP_LEVEL = ("camera", "detectors", "behaviours", "link", "robot", "pid", "logging", "stats", "pipeline", "world",
+TOP_LEVEL = ("camera", "detectors", "behaviours", "link", "robot", "pid", "logging", "stats", "pipeline", "sonar", "world",
              "control", "web")
 
 
@@ -45,6 +46,7 @@ class Config:
     logging: LoggingConfig = field(default_factory=LoggingConfig)
     stats: StatsConfig = field(default_factory=StatsConfig)
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    sonar: SonarConfig = field(default_factory=SonarConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
     web: WebConfig = field(default_factory=WebConfig)
     world: Any = None  # rovi.world.config.WorldConfig when the config has a world: section
@@ -95,7 +97,7 @@ def from_source(src: Source) -> Config:
         if config.camera.calibration and not ctx.problems:
             _use_calibration(config)
     detectors_raw = raw_detectors if isinstance(raw_detectors, dict) else {}
-    config.behaviours = build_behaviours(data.get("behaviours"), Env(config.robot, config.pid), ctx, detectors_raw)
+    config.behaviours = build_behaviours(data.get("behaviours"), Env(config.robot, config.pid, config.sonar), ctx, detectors_raw)
     if ctx.problems:
         raise ConfigError(sorted(ctx.problems, key=_line_of))  # read like the file, top to bottom
     return config

@@ -103,6 +103,29 @@ class LinkConfig:
 
 
 @dataclass
+class I2cSonarConfig:
+    """The sonar on the host's own I2C bus (``sonar.source: i2c``), read through smbus2."""
+
+    bus: int = opt(1, lo=0, hi=255, doc="/dev/i2c-N (1 on a Raspberry Pi's header)")
+    address: int = opt(0x77, lo=0x03, hi=0x77, doc="7-bit address (the Hiwonder sonar answers at 0x77)")
+    period_ms: int = opt(50, lo=10, hi=1000, doc="a distance read this often (the firmware polls every 50 ms)")
+
+
+@dataclass
+class SonarConfig:
+    """Where the sonar is read and what behaviours that need it do without a usable reading."""
+
+    source: Literal["mcu", "i2c"] = opt("mcu", doc="mcu: the Arduino reads it (SONAR telemetry); "
+                                                   "i2c: the daemon reads it on the host's I2C bus")
+    stale_s: float = opt(0.5, lo=0.05, hi=10.0, doc="a reading older than this, or a faulted sensor, is no reading")
+    on_stale: Literal["stop", "slow"] = opt("stop", doc="without a reading, behaviours that need the sonar "
+                                                        "stop, or go on slowly")
+    slow_fraction: float = opt(0.2, lo=0.05, hi=0.5, doc="on_stale slow: speed and turn rate at most this "
+                                                         "fraction of robot.max_speed_mps / max_omega_rps")
+    i2c: I2cSonarConfig = opt(factory=I2cSonarConfig)
+
+
+@dataclass
 class SteeringConfig:
     """Ackermann steering servo."""
 

@@ -1,7 +1,9 @@
 """Pick one proposal per tick, limit acceleration, and turn body velocity into motor channel values.
 
 Safe by construction: no proposal, a ``stop`` proposal or a lost camera/link all give zero at once
-(decelerating to a stop is never rate-limited); only ordinary proposals are smoothed.
+(decelerating to a stop is never rate-limited); only ordinary proposals are smoothed. A proposal's
+``speed_limit`` (a fraction of the robot's limits) caps whichever proposal wins; ``limit_only`` ones
+(sonar_stop slowing the robot while its sonar is stale) never win themselves.
 """
 
 from __future__ import annotations
@@ -76,15 +78,20 @@ class Arbiter:
         dt = 0.0 if self._last_t is None else min(max(t - self._last_t, 0.0), 0.2)
         self._last_t = t
         candidates = [p for p in proposals if p is not None]
-        if not candidates:
+        movers = [p for p in candidates if not p.limit_only]
+        if not movers:
             return self.stop_now()
-        best = max(candidates, key=lambda p: p.priority)  # max() keeps the first of equals: config order
+        best = max(movers, key=lambda p: p.priority)  # max() keeps the first of equals: config order
         if best.stop:
             self.twist = Twist()
             return self._decision(best.source, best)
         r = self.robot
-        target = Twist(_clamp(best.vx, r.max_speed_mps), _clamp(best.vy, r.max_speed_mps), _clamp(best.omega, r.max_omega_rps))
+        scale = min((p.speed_limit for p in candidates if p.speed_limit is not None), default=1.0)
+        v_max, w_max = r.max_speed_mps * scale, r.max_omega_rps * scale
+        target = Twist(_clamp(best.vx, v_max), _clamp(best.vy, v_max), _clamp(best.omega, w_max))
         dv, dw = r.max_accel_mps2 * dt, r.max_alpha_rps2 * dt
+        # A limit that drops below the current speed brakes at once, like a stop does.
+        self.twist = Twist(_clamp(self.twist.vx, v_max), _clamp(self.twist.vy, v_max), _clamp(self.twist.omega, w_max))
         self.twist = Twist(_approach(self.twist.vx, target.vx, dv), _approach(self.twist.vy, target.vy, dv),
                            _approach(self.twist.omega, target.omega, dw))
         return self._decision(best.source, best)

@@ -8,11 +8,12 @@ robot when nobody has anything to say.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from rovi.config.fields import opt
-from rovi.config.schema import PidConfig, RobotConfig
+from rovi.config.schema import PidConfig, RobotConfig, SonarConfig
 from rovi.motion.odometry import Goal, Pose
 from rovi.vision.base import Detection
 
@@ -54,6 +55,10 @@ class Proposal:
     servos: tuple[tuple[int, int, int], ...] = ()  # (id, pulse_us, duration_ms)
     sonar_rgb: SonarLight | None = None  # sent when it differs from what the sonar shows
     goal: Goal | None = None  # a behaviour driving to a point says where, and its errors (stats, STATUS=)
+    # At most this fraction of the robot's speed and turn-rate limits this tick: the smallest any
+    # proposal carries applies to the winner. ``limit_only``: the proposal limits, it never wins.
+    speed_limit: float | None = None
+    limit_only: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,8 +70,10 @@ class Perception:
     frame_size: tuple[int, int] | None = None
     detections: tuple[Detection, ...] = ()
     vision_ok: bool = False
-    sonar_mm: int | None = None
+    sonar_mm: int | None = None  # a usable reading (status OK, fresh: rovi.sonar.watch), else None
     sonar_t: float | None = None  # arrival time of that reading: tells a new reading from a repeated one
+    sonar_expected: bool = False  # the robot has a sonar (IDENTIFY, or sonar.source i2c): None is a fault
+    sonar_fault: str = ""  # why sonar_mm is None
     pose: Pose = field(default_factory=Pose)
     link_up: bool = True
 
@@ -80,6 +87,7 @@ class Env:
 
     robot: RobotConfig
     pid: PidConfig
+    sonar: SonarConfig = field(default_factory=SonarConfig)
 
 
 class Behaviour:
@@ -107,3 +115,24 @@ class Behaviour:
 
     def reset(self) -> None:
         """Forget state (called when the camera or link comes back)."""
+
+    def needs_sonar(self) -> bool:
+        """True when this behaviour, as configured, relies on the sonar (the daemon warns if there is none)."""
+        return False
+
+    def sonar_blind(self, p: Perception, moving: Proposal | None = None, **fields: Any) -> Proposal:
+        """What to propose without a usable sonar reading, per ``sonar.on_stale`` (``fields``: extra Proposal fields).
+
+        ``stop``: a stop saying why. ``slow``: ``moving`` (what the behaviour would do anyway) capped at
+        ``sonar.slow_fraction``; without one, a limit on whichever proposal wins.
+        """
+        why = f"sonar: {p.sonar_fault or 'no reading'}"
+        cfg = self.env.sonar
+        if cfg.on_stale == "stop" or (moving is not None and moving.stop):
+            return Proposal(self.name, self.priority, stop=True, reason=f"{why}: stopped", **fields)
+        reason = f"{why}: slowed to {cfg.slow_fraction:.0%}"
+        if moving is None:
+            return Proposal(self.name, self.priority, speed_limit=cfg.slow_fraction, limit_only=True, reason=reason,
+                            **fields)
+        return dataclasses.replace(moving, speed_limit=cfg.slow_fraction,
+                                   reason=f"{moving.reason}; {reason}" if moving.reason else reason, **fields)

@@ -19,8 +19,9 @@ log = logging.getLogger("rovi.actuator")
 
 
 class Actuator:
-    def __init__(self, robot, robot_cfg: RobotConfig, pid: PidConfig):
+    def __init__(self, robot, robot_cfg: RobotConfig, pid: PidConfig, sonar=None):
         self.robot = robot
+        self.sonar = sonar or robot  # whoever drives the sonar's pixels: the MCU, or the host's I2C sonar
         self.cfg = robot_cfg
         self.mode = MotorMode.TICKS if pid.motor_mode == "ticks" else MotorMode.PWM
         self.invert = robot_cfg.motor_invert or [False] * len(robot_cfg.motor_map)
@@ -67,7 +68,7 @@ class Actuator:
                     self.robot.servos(p.servos)
                 light = p.sonar_rgb
                 if light is not None and light != self._sonar_light:
-                    if self.robot.sonar_rgb(light.mode, light.rgb1, light.rgb2, light.cycles) is not None:
+                    if self.sonar.sonar_rgb(light.mode, light.rgb1, light.rgb2, light.cycles) is not None:
                         self._sonar_light = light
             self._last_proposal = p
             self._failing = None

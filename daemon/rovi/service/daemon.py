@@ -29,6 +29,7 @@ from rovi.service.notify import Notifier
 from rovi.service.pipeline import Pipeline
 from rovi.service.stats import PipelineStats, Summary, motion_summary
 from rovi.service.watch import ProgressWatch
+from rovi.sonar.watch import SonarWatch
 from rovi.vision.pool import DetectorPool
 
 log = logging.getLogger("rovi.daemon")
@@ -62,6 +63,7 @@ class Daemon:
         self._lock = threading.Lock()
         self.camera_state = "starting"
         self.link_state = "down"
+        self.i2c_sonar = None  # rovi.sonar.i2c.I2cSonar when sonar.source is i2c
         self.exit_reason = ""
 
     # ------------------------------------------------------------------ start
@@ -96,10 +98,12 @@ class Daemon:
             w = cfg.pid.wheel
             self.robot.set_pid(w.kp, w.ki, w.kd, w.period_ms)
         kinematics = make_kinematics(cfg.robot)
-        self.actuator = Actuator(self.robot, cfg.robot, cfg.pid)
+        self._start_sonar(ident)
+        self.actuator = Actuator(self.robot, cfg.robot, cfg.pid, sonar=self.i2c_sonar)
         self.pool = DetectorPool(cfg.detectors, cfg.workers)
         self.pipeline = Pipeline(self.slot, self.pool, cfg.behaviours, Arbiter(cfg.robot, cfg.pid, channels, kinematics),
-                                 self.actuator, self.stats, cfg.pipeline, Odometry(kinematics))
+                                 self.actuator, self.stats, cfg.pipeline, Odometry(kinematics),
+                                 SonarWatch(cfg.sonar.stale_s), self.i2c_sonar)
         attach = getattr(self.source, "attach", None)
         if callable(attach):  # a simulated world drives the physics of the backend the link opened
             attach(self.robot, self.pipeline.odometry)
@@ -116,6 +120,21 @@ class Daemon:
         event(log, "ready", "ready: %d detectors (%s), %d behaviours (%s), %d workers", len(cfg.detectors),
               ", ".join(d.name for d in cfg.detectors) or "none", len(cfg.behaviours),
               ", ".join(b.name for b in cfg.behaviours) or "none", self.pool.workers)
+
+    def _start_sonar(self, ident) -> None:
+        cfg = self.config
+        if cfg.sonar.source == "i2c":
+            from rovi.sonar.i2c import I2cSonar
+
+            i2c = cfg.sonar.i2c
+            self.i2c_sonar = I2cSonar(i2c.bus, i2c.address, i2c.period_ms).start()
+            event(log, "sonar_i2c", "sonar on the host's /dev/i2c-%d at 0x%02x every %d ms", i2c.bus, i2c.address,
+                  i2c.period_ms)
+            return
+        needing = [b.name for b in cfg.behaviours if b.needs_sonar()]
+        if needing and not (ident is not None and ident.sonar):
+            event(log, "no_sonar", "the board announced no sonar, but %s need one: they cannot see obstacles",
+                  ", ".join(needing), level=logging.WARNING)
 
     # ------------------------------------------------------------------ events
 
@@ -154,6 +173,9 @@ class Daemon:
         link = self.robot.state if self.robot else "down"
         state = "degraded (camera lost)" if self.camera_state == "lost" else ("running" if link == "up" else "degraded (link " + link + ")")
         text = f"{state}; {s.fps:.1f} fps, latency p50 {s.p50_ms:.1f} ms p99 {s.p99_ms:.1f} ms; link {link}"
+        sonar = self.pipeline.sonar if self.pipeline else None
+        if sonar is not None and sonar.expected and sonar.mm is None:
+            text += f"; sonar {sonar.fault} ({self.config.sonar.on_stale})"
         motion = motion_summary(self.pipeline, self.actuator) if self.pipeline else None
         return f"{text}; {motion.status()}" if motion is not None else text
 
@@ -249,6 +271,8 @@ class Daemon:
             self.pool.close()
         if self.robot is not None:
             self.robot.close()
+        if self.i2c_sonar is not None:
+            self.i2c_sonar.close()
         event(log, "stopped", "stopped (%s): STOP %s, camera closed", self.exit_reason or "exit",
               "acked" if acked else "NOT acked")
         self.notifier.close()

@@ -20,7 +20,9 @@ from rovi.motion.arbiter import Arbiter, Decision
 from rovi.motion.behaviour import Behaviour, Perception, Proposal
 from rovi.motion.odometry import Odometry
 from rovi.service.actuator import Actuator
+from rovi.service.logs import event
 from rovi.service.stats import PipelineStats
+from rovi.sonar.watch import SonarView, SonarWatch
 from rovi.vision.base import Detection
 from rovi.vision.pool import DetectorPool
 
@@ -42,7 +44,8 @@ class FrameResult:
 
 class Pipeline(threading.Thread):
     def __init__(self, slot: LatestSlot, pool: DetectorPool, behaviours: list[Behaviour], arbiter: Arbiter,
-                 actuator: Actuator, stats: PipelineStats, cfg: PipelineConfig, odometry: Odometry | None = None):
+                 actuator: Actuator, stats: PipelineStats, cfg: PipelineConfig, odometry: Odometry | None = None,
+                 sonar: SonarWatch | None = None, sonar_source=None):
         super().__init__(name="pipeline", daemon=True)
         self.slot, self.pool, self.behaviours, self.arbiter = slot, pool, behaviours, arbiter
         self.actuator, self.stats, self.cfg, self.odometry = actuator, stats, cfg, odometry
@@ -53,6 +56,10 @@ class Pipeline(threading.Thread):
         self._broken: set[str] = set()
         self._camera_ok = True
         self.crash: Exception | None = None
+        # The sonar: the MCU's SONAR telemetry, or sonar_source (the host's I2C sonar, rovi.sonar.i2c).
+        self.sonar_watch = sonar or SonarWatch(SENSOR_MAX_AGE_S)
+        self.sonar_source = sonar_source
+        self.sonar: SonarView | None = None
 
     def stop(self, timeout: float = 2.0) -> None:
         self._halt.set()
@@ -121,10 +128,7 @@ class Pipeline(threading.Thread):
         latest = self.latest
         fresh = camera_ok and latest is not None and now - latest.t <= self.cfg.stale_s
         robot = self.actuator.robot
-        sonar_mm = sonar_t = None
-        sonar = robot.sonar
-        if sonar is not None and now - sonar.t <= SENSOR_MAX_AGE_S and getattr(sonar.msg, "status", 0) == 0:
-            sonar_mm, sonar_t = sonar.msg.mm, sonar.t
+        sonar = self._sonar_view(robot, now)
         pose = None
         if self.odometry is not None:
             enc = robot.encoders
@@ -134,5 +138,21 @@ class Pipeline(threading.Thread):
                 pose = self.odometry.pose
         kwargs = {"pose": pose} if pose is not None else {}
         return Perception(t=now, frame_t=latest.t if latest else None, frame_size=latest.size if latest else None,
-                          detections=latest.detections if fresh else (), vision_ok=fresh, sonar_mm=sonar_mm,
-                          sonar_t=sonar_t, link_up=robot.state == "up", **kwargs)
+                          detections=latest.detections if fresh else (), vision_ok=fresh, sonar_mm=sonar.mm,
+                          sonar_t=sonar.t, sonar_expected=sonar.expected, sonar_fault=sonar.fault,
+                          link_up=robot.state == "up", **kwargs)
+
+    def _sonar_view(self, robot, now: float) -> SonarView:
+        if self.sonar_source is not None:
+            view = self.sonar_watch.view(self.sonar_source.sonar, True, now)
+        else:
+            ident = robot.identify
+            view = self.sonar_watch.view(robot.sonar, bool(ident is not None and ident.sonar), now)
+        before, self.sonar = self.sonar, view
+        if view.expected and (before is None or (before.mm is None) != (view.mm is None)):
+            if view.mm is None:
+                event(log, "sonar_stale", "sonar: %s; behaviours that need it follow sonar.on_stale", view.fault,
+                      level=logging.WARNING)
+            elif before is not None:
+                event(log, "sonar_back", "sonar reading again: %d mm", view.mm)
+        return view

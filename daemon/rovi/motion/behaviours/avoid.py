@@ -25,7 +25,8 @@ ends once the beam and the corridor have stayed beyond ``clear_mm`` for ``extra_
 Speeds are fractions of full speed (the wheel rim speed at full PWM, ``robot.max_wheel_speed_mps``),
 as the kits give them: forward 0.4 (the kits' 40 %), turning wheels 0.4. The sonar's two RGB pixels show the state:
 green driving, red turning, red breathing when boxed in (turned ``max_turn_s`` without finding a
-way) or blind (no sonar reading); both of those propose a stop.
+way) or blind (no usable sonar reading); both of those propose a stop, except that blind on a robot that
+has a sonar follows ``sonar.on_stale`` (``slow``: straight on at ``sonar.slow_fraction``).
 """
 
 from __future__ import annotations
@@ -162,6 +163,9 @@ class Avoid(Behaviour):
             ("forward", params.clear_rgb, 0, (0,) * 6), ("turning", params.turn_rgb, 0, (0,) * 6),
             ("stopped", params.stop_rgb, 1, BREATHE))}
 
+    def needs_sonar(self) -> bool:
+        return True
+
     def reset(self) -> None:
         self.filter.clear()
         self.memory.clear()
@@ -183,8 +187,10 @@ class Avoid(Behaviour):
         if p.sonar_mm is None:
             self.filter.clear()
             self.state = "blind"
-            return Proposal(self.name, self.priority, stop=True, reason="no sonar reading: stopped",
-                            sonar_rgb=self._lights["stopped"])
+            crawl = Proposal(self.name, self.priority, vx=self.forward_mps, reason="forward, blind")
+            return self.sonar_blind(p, crawl if p.sonar_expected else None, sonar_rgb=self._lights["stopped"]) \
+                if p.sonar_expected else Proposal(self.name, self.priority, stop=True, sonar_rgb=self._lights["stopped"],
+                                                  reason=f"sonar: {p.sonar_fault or 'no reading'}: stopped")
         fresh = self.filter.add(p.sonar_mm, p.sonar_t)
         beam = self.filter.value()
         pose = p.pose

@@ -11,7 +11,9 @@ line is back.
 Two gates resume by themselves: a traffic light (red stops until green or until no lamp has been
 seen for ``light_forget_s``; a yellow seen after red keeps it stopped, else yellow slows to
 ``yellow_scale``) and an obstacle stop on the sonar
-with hysteresis (stop below ``obstacle_stop_mm``, go again above ``obstacle_clear_mm``).
+with hysteresis (stop below ``obstacle_stop_mm``, go again above ``obstacle_clear_mm``). On a robot
+with a sonar, no usable reading while the obstacle stop is on follows ``sonar.on_stale`` (stop, or
+follow at ``sonar.slow_fraction``).
 """
 
 from __future__ import annotations
@@ -82,7 +84,7 @@ class LineFollow(Behaviour):
 
     def _obstacle(self, p: Perception) -> bool:
         stop = self.params.obstacle_stop_mm
-        if stop and p.sonar_mm is not None:  # a stale sonar keeps the last state
+        if stop and p.sonar_mm is not None:  # a stale sonar keeps the last state (and sonar_blind applies)
             self.blocked = p.sonar_mm < (self.params.obstacle_clear_mm if self.blocked else stop)
         return bool(stop) and self.blocked
 
@@ -119,9 +121,21 @@ class LineFollow(Behaviour):
         bend = min(1.0, abs(line.deflection_deg) / prm.curve_deg)
         return prm.speed_mps * (1.0 - (1.0 - prm.curve_min) * bend), omega
 
+    def needs_sonar(self) -> bool:
+        return bool(self.params.obstacle_stop_mm)
+
     def propose(self, p: Perception) -> Proposal | None:
         if self._obstacle(p):
+            if p.sonar_mm is None:
+                return Proposal(self.name, self.priority, stop=True,
+                                reason=f"sonar: {p.sonar_fault or 'no reading'}: stopped (an obstacle was near)")
             return Proposal(self.name, self.priority, stop=True, reason=f"obstacle at {p.sonar_mm} mm")
+        moving = self._follow(p)
+        if self.params.obstacle_stop_mm and p.sonar_mm is None and p.sonar_expected and moving is not None:
+            return self.sonar_blind(p, moving)  # the obstacle stop cannot see: stop, or go on slowly
+        return moving
+
+    def _follow(self, p: Perception) -> Proposal | None:
         if not p.vision_ok:
             return None  # no camera, no line following; the state is kept for when it returns
         new_frame = p.frame_t is not None and p.frame_t != self._frame_t

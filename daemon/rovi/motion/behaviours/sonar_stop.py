@@ -1,4 +1,10 @@
-"""Stop when the sonar reads closer than a threshold, with hysteresis so it does not chatter."""
+"""Stop when the sonar reads closer than a threshold, with hysteresis so it does not chatter.
+
+Without a usable reading (stale, or the sensor failed) on a robot that has a sonar it does not stay
+silent: per ``sonar.on_stale`` it stops the robot, or limits whoever drives to ``sonar.slow_fraction``,
+and says why. Blocked when the readings stop, it stays stopped. A robot with no sonar at all (none in
+IDENTIFY, ``sonar.source: mcu``) leaves it nothing to watch; the daemon warns at start.
+"""
 
 from __future__ import annotations
 
@@ -31,9 +37,15 @@ class SonarStop(Behaviour):
     def reset(self) -> None:
         self.blocked = False
 
+    def needs_sonar(self) -> bool:
+        return True
+
     def propose(self, p: Perception) -> Proposal | None:
         if p.sonar_mm is None:
-            return None
+            if self.blocked:
+                return Proposal(self.name, self.priority, stop=True,
+                                reason=f"sonar: {p.sonar_fault or 'no reading'}: stopped (an obstacle was near)")
+            return self.sonar_blind(p) if p.sonar_expected else None
         was = self.blocked
         limit = self.params.clear_mm if was else self.params.stop_mm
         self.blocked = p.sonar_mm < limit

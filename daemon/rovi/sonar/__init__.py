@@ -1,0 +1,4 @@
+"""The Hiwonder I2C sonar from the daemon's side: its register map, the one staleness rule both sources
+go through, and the daemon's own I2C path (``sonar.source: i2c``, smbus2) for kits that wire the sensor
+to the host's bus instead of the Arduino's. Behaviours see the same ``Perception`` either way.
+"""
