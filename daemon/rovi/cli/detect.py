@@ -3,6 +3,12 @@
 With ``--json`` each image gives one line ``{"file", "detections", "ms"}``; an image that
 cannot be read or processed gives ``{"file", "error"}`` instead and the others still run
 (exit 1 at the end). Config and usage problems exit 2 before any image is read.
+
+Each file is a picture of its own: the detectors forget tracks, votes and trails between files
+(``Detector.reset``), so a file's result does not depend on the one before it. ``--sequence``
+treats the files as consecutive frames of one stream instead (track ids, votes and trails carry
+over, as in the daemon). Fields are described in docs/detections.md; the JSON lines follow
+``detections.schema.json``.
 """
 
 from __future__ import annotations
@@ -24,6 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--config", metavar="FILE", help="YAML file whose detectors: section sets the parameters")
     parser.add_argument("--json", action="store_true", help="one JSON object per image and line")
     parser.add_argument("--annotate", metavar="DIR", help="write each image with the detections drawn to DIR")
+    parser.add_argument("--sequence", action="store_true",
+                        help="the images are consecutive frames: keep tracks, votes and trails from one to the "
+                             "next (default: each image on its own)")
     parser.set_defaults(func=run)
 
 
@@ -42,7 +51,10 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--annotate {annotate}: {exc}") from exc
     failed = False
     written: set[str] = set()
-    for name in args.images:
+    for i, name in enumerate(args.images):
+        if i and not args.sequence:
+            for det in detectors:
+                det.reset()
         record = detect_file(name, detectors, annotate, written)
         failed |= "error" in record
         _emit(record, args.json)

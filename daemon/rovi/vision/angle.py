@@ -61,6 +61,9 @@ class AngleDetector(masks.ColorBased):
         self.blobs = blob_detector(ranges, p.size, p.blur, p.open, p.min_area)
         self.classifier = self.blobs.classifier
 
+    def reset(self) -> None:
+        self.blobs.reset()
+
     def detect(self, frame: np.ndarray) -> list[AngleDetection]:
         first, second = self.params.colors
         by_color = {b.color: b for b in self.blobs.detect(frame) if isinstance(b, ColorBlob)}

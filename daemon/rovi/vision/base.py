@@ -180,6 +180,10 @@ class Detector:
         from config leaves it out so that ``rovi check`` stays quick; a daemon calls this at
         start-up so the first frame is not late."""
 
+    def reset(self) -> None:
+        """Forget what earlier frames left behind (tracks, votes, trails, a picked colour): the
+        next frame is seen as the first of a new stream. Stateless detectors have nothing to do."""
+
     def detect(self, frame: np.ndarray) -> list[Detection]:
         raise NotImplementedError
 

@@ -83,6 +83,10 @@ class ColorDetector(masks.ColorBased):
         p = self.params
         self.classifier = masks.ColorClassifier(ranges)
         self.size = masks.check_size(p.size, "")
+        self.reset()
+
+    def reset(self) -> None:
+        p = self.params
         self.trackers = {name: Tracker(p.track_gate, p.track_forget) for name in self.classifier.names}
         self._ids = id_source()
         self.window: deque[str] = deque(maxlen=max(1, p.vote_frames))

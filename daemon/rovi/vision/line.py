@@ -79,6 +79,10 @@ class LineDetector(masks.ColorBased):
     def setup(self, ranges) -> None:
         self.classifier = masks.ColorClassifier(ranges) if ranges else None
 
+    def reset(self) -> None:
+        if self.params.pick is not None:
+            self.classifier = None  # pick the line's colour again from the next frame
+
     def pick_color(self, frame: np.ndarray, x: float, y: float) -> thresholds.ColorRange:
         """Follow the colour at pixel (x, y) of ``frame`` from now on; returns the new range."""
         bgr = as_bgr(frame)

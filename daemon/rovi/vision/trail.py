@@ -65,6 +65,10 @@ class TrailDetector(masks.ColorBased):
         self.classifier = self.blobs.classifier
         self.history: deque[tuple[float, float, float]] = deque(maxlen=p.max_points)
 
+    def reset(self) -> None:
+        self.blobs.reset()
+        self.history.clear()
+
     def detect(self, frame: np.ndarray) -> list[TrailDetection]:
         now = self.clock()
         blob = next((b for b in self.blobs.detect(frame) if isinstance(b, ColorBlob)), None)
