@@ -5,20 +5,37 @@ import sys
 
 import pytest
 
-from rovi.cli import COMMANDS, build_parser
+from rovi.cli import COMMANDS, build_parser, main
 
 ROVI = [sys.executable, "-m", "rovi"]
 
 
-def test_every_contract_command_is_registered():
-    choices = build_parser()._subparsers._group_actions[0].choices
-    assert set(COMMANDS) == {"run", "check", "detect", "link", "emulate", "sim", "bench", "qr", "world"}
-    assert set(choices) == set(COMMANDS)
+def test_every_command_module_is_registered_and_listed_in_help():
+    # A module under rovi/cli/ with register() that COMMANDS forgets would be a command nobody can run.
+    import importlib
+    import pkgutil
+
+    import rovi.cli
+
+    modules = {info.name for info in pkgutil.iter_modules(rovi.cli.__path__)
+               if hasattr(importlib.import_module(f"rovi.cli.{info.name}"), "register")}
+    assert modules == set(COMMANDS)
+    assert {"run", "check", "detect", "link", "emulate", "sim", "bench", "qr", "world"} <= modules
+    listing = build_parser().format_help()
+    for name in COMMANDS:
+        line = next((ln for ln in listing.splitlines() if ln.split()[:1] == [name]), None)
+        assert line is not None and len(line.split()) > 1, f"{name} has no help line in rovi --help"
 
 
 @pytest.mark.parametrize("command", COMMANDS)
-def test_help_exits_zero(command):
-    result = subprocess.run(ROVI + [command, "--help"], capture_output=True, text=True, timeout=60)
+def test_help_exits_zero(command, capsys):
+    with pytest.raises(SystemExit) as exit_info:  # in-process: a subprocess each cost seconds of imports
+        main([command, "--help"])
+    assert exit_info.value.code == 0 and "usage: rovi" in capsys.readouterr().out
+
+
+def test_help_through_the_entry_point():
+    result = subprocess.run(ROVI + ["--help"], capture_output=True, text=True, timeout=60)
     assert result.returncode == 0 and "usage: rovi" in result.stdout
 
 
