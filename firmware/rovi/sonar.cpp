@@ -1,4 +1,4 @@
-// sonar.cpp: polls the Hiwonder sonar (address in board.h, registers in DESIGN.md) every
+// sonar.cpp: polls the Hiwonder sonar (address in board.h, registers in sonar_regs.h) every
 // SONAR_POLL_MS over the interrupt-driven TWI master: write the register pointer, then read the
 // 2-byte distance (low byte first), each a transfer of its own. A missing sensor answers with
 // a NACK (ABSENT), a stuck one times out (TIMEOUT); SONAR_RGB register writes take the next
@@ -9,10 +9,11 @@
 #include "hal.h"
 #include "i2c.h"
 #include "sonar.h"
+#include "sonar_regs.h"
 
-#define REG_DISTANCE 0x00
-#define REG_RGB_MODE 0x02
-#define RGB_REGS 13  // 0x02 mode, 0x03..0x08 two pixels, 0x09..0x0E breathing cycles
+#define REG_DISTANCE SONAR_REG_DISTANCE
+#define REG_RGB_MODE SONAR_REG_RGB_MODE
+#define RGB_REGS SONAR_RGB_REGS
 
 // STEP_WANT_READ: the pointer is written; the read starts as soon as the STOP is on the bus.
 enum Step : uint8_t { STEP_IDLE, STEP_SELECT, STEP_WANT_READ, STEP_READ, STEP_RGB };

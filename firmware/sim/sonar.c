@@ -2,6 +2,7 @@
 #include "sonar.h"
 
 #include "board.h"
+#include "sonar_regs.h"
 #include "avr_twi.h"
 
 // TWCR on the ATmega2560 and its interrupt-enable bit.
@@ -37,7 +38,7 @@ static void sonar_from_avr(struct avr_irq_t *irq, uint32_t value, void *param) {
             s->reg = v.u.twi.data;
         } else {
             // Distance is read-only; everything else is the pixels' state.
-            if (s->reg >= 2 && s->reg < SONAR_REGS)
+            if (s->reg >= SONAR_REG_RGB_MODE && s->reg < SONAR_REGS)
                 s->regs[s->reg] = v.u.twi.data;
             s->reg++;
         }
@@ -45,8 +46,8 @@ static void sonar_from_avr(struct avr_irq_t *irq, uint32_t value, void *param) {
         s->writes++;
     }
     if (v.u.twi.msg & TWI_COND_READ) {
-        s->regs[0] = s->mm & 0xFF;
-        s->regs[1] = s->mm >> 8;
+        s->regs[SONAR_REG_DISTANCE] = s->mm & 0xFF;
+        s->regs[SONAR_REG_DISTANCE + 1] = s->mm >> 8;
         uint8_t data = s->reg < SONAR_REGS ? s->regs[s->reg] : 0xFF;
         s->reg++;
         s->reads++;

@@ -1,6 +1,5 @@
-// sonar.h: the Hiwonder I2C ultrasonic sonar as an I2C slave on the AVR's TWI.
-// Register map (DESIGN.md): 0x00-0x01 distance mm (little-endian, 0..5000), 0x02 RGB
-// mode, 0x03-0x05 RGB1, 0x06-0x08 RGB2, 0x09-0x0E breathing cycle per channel.
+// sonar.h: the Hiwonder I2C ultrasonic sonar as an I2C slave on the AVR's TWI, with the
+// register map the firmware uses (../rovi/sonar_regs.h).
 #pragma once
 #include "sim.h"
 

@@ -9,8 +9,8 @@ pipeline's ``SonarWatch`` applies the same staleness rule as to the MCU's teleme
 blocks in the kernel leaves the reading to age. A pending RGB write takes the next slot, before the
 distance, and is retried until a write succeeds.
 
-The bus is opened through ``open_bus`` (``smbus2.SMBus`` by default), so tests hand in a fake with
-SMBus's methods.
+The bus is opened through ``open_bus`` (``open_smbus``: ``smbus2.SMBus(bus)``), so tests hand in a fake
+with SMBus's methods, or replace ``SMBus`` here for a whole daemon.
 """
 
 from __future__ import annotations
@@ -34,6 +34,11 @@ REOPEN_S = 1.0  # a bus that could not be opened is tried again this often
 JOIN_S = 0.5  # close() waits this long for a poll blocked in the bus
 
 
+def open_smbus(bus: int):
+    """The real bus (looked up when called, so a test can replace ``SMBus`` in this module)."""
+    return SMBus(bus)
+
+
 def status_of(exc: BaseException) -> int:
     """The SONAR status a failed bus call means (the firmware's mapping of its TWI outcomes)."""
     if isinstance(exc, OSError) and exc.errno in NAK_ERRNOS:
@@ -43,9 +48,9 @@ def status_of(exc: BaseException) -> int:
 
 class I2cSonar:
     def __init__(self, bus: int = 1, address: int = regs.ADDRESS, period_ms: int = 50,
-                 open_bus: Callable[[int], object] = SMBus, clock: Callable[[], float] = time.monotonic):
+                 open_bus: Callable[[int], object] | None = None, clock: Callable[[], float] = time.monotonic):
         self.bus_number, self.address, self.period_s = bus, address, period_ms / 1000
-        self._open_bus, self._clock = open_bus, clock
+        self._open_bus, self._clock = open_bus or open_smbus, clock
         self._bus = None
         self._next_open = 0.0
         self._lock = threading.Lock()
