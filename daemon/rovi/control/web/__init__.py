@@ -172,10 +172,10 @@ class WebConsole:
 
     async def _main(self) -> None:
         web = self._web
-        runner = web.AppRunner(self._app(), access_log=None, handle_signals=False)
+        runner = web.AppRunner(self._app(), access_log=None, handle_signals=False, shutdown_timeout=1.0)
         await runner.setup()
         try:
-            site = web.TCPSite(runner, self.cfg.host, self.cfg.port, shutdown_timeout=1.0)
+            site = web.TCPSite(runner, self.cfg.host, self.cfg.port)
             await site.start()
             self.port = site._server.sockets[0].getsockname()[1]
             self._stopping = asyncio.Event()
