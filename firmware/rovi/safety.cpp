@@ -44,7 +44,11 @@ uint8_t safety_reset_cause() { return reset_cause; }
 
 void safety_begin() {
   reset_cause = mcusr_at_boot & 0x1F;
-  if (wdt_marker == WDT_MARKER) reset_cause |= rovi::ResetCause::WATCHDOG;
+  // MCUSR naming another cause (no bootloader ate it) makes a marker stale: a loop stall
+  // followed by a reset before the watchdog fired. With the bootloader MCUSR reads 0: the
+  // marker is then the only evidence, and without it the cause is reported as 0 (unknown).
+  const uint8_t other = _BV(PORF) | _BV(EXTRF) | _BV(BORF);  // = ResetCause POWER_ON, EXTERNAL, BROWN_OUT
+  if (wdt_marker == WDT_MARKER && !(reset_cause & other)) reset_cause |= rovi::ResetCause::WATCHDOG;
   wdt_marker = 0;
   stall_ticks = 0;
   TIMSK3 |= _BV(TOIE3);

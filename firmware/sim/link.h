@@ -31,8 +31,8 @@ typedef struct {
     uint64_t faulted;        // bytes dropped or corrupted on purpose
     uint64_t rx_bytes, tx_bytes, tx_dropped;
     uint64_t last_rx_cycle;  // when the last host byte reached the UART
-    uint32_t boot_start;     // byte address of the boot section, 0 without a bootloader
-    uint64_t rx_in_boot;     // host bytes the UART got while the bootloader ran
+    uint32_t app_end;        // end of the sketch in flash; 0 without a bootloader
+    uint64_t rx_in_boot;     // host bytes the UART got while the MCU ran anything but the sketch
 } link_t;
 
 int link_open(link_t *l, avr_t *avr, uint32_t baud);

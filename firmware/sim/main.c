@@ -520,7 +520,7 @@ int main(int argc, char **argv) {
         }
     }
     extint_edge_only(g.avr);
-    if (bootloader && mega_load_bootloader(&g.mega, g.avr, bootloader) < 0)
+    if (bootloader && mega_load_bootloader(&g.mega, g.avr, bootloader, fw.flashsize) < 0)
         return 2;
     g.core_reset = g.avr->reset;
     g.avr->reset = reset_hook;

@@ -84,7 +84,7 @@ static int load_hex(avr_t *avr, const char *path, uint32_t *lowest) {
     return rc;
 }
 
-int mega_load_bootloader(mega_t *b, avr_t *avr, const char *hex_path) {
+int mega_load_bootloader(mega_t *b, avr_t *avr, const char *hex_path, uint32_t app_end) {
     uint32_t lowest;
     if (load_hex(avr, hex_path, &lowest) < 0)
         return -1;
@@ -98,6 +98,7 @@ int mega_load_bootloader(mega_t *b, avr_t *avr, const char *hex_path) {
     }
     b->bootloader = true;
     b->boot_start = start;
+    b->app_end = app_end;
     if (!(MEGA_HFUSE & 1))  // BOOTRST programmed: the reset vector is the boot section's start
         avr->reset_pc = start;
     avr->codeend = avr->flashend;
@@ -106,16 +107,17 @@ int mega_load_bootloader(mega_t *b, avr_t *avr, const char *hex_path) {
 
 void mega_init(mega_t *b, avr_t *avr, link_t *link, bool auto_reset) {
     bool bootloader = b->bootloader;
-    uint32_t start = b->boot_start;
+    uint32_t start = b->boot_start, app_end = b->app_end;
     memset(b, 0, sizeof *b);
     b->avr = avr;
     b->link = link;
     b->bootloader = bootloader;
     b->boot_start = start;
+    b->app_end = app_end;
     b->auto_reset = auto_reset;
     b->watch = -1;
     b->rng = 0x2545F4914F6CDD1DULL;
-    link->boot_start = start;
+    link->app_end = app_end;
     b->inotify_fd = auto_reset ? inotify_init1(IN_NONBLOCK | IN_CLOEXEC) : -1;
 }
 
@@ -172,7 +174,9 @@ void mega_poll(mega_t *b) {
         return;
     if (b->inotify_fd >= 0 && b->watch >= 0)
         dtr_events(b);
-    if (!b->app_running && b->avr->pc < b->boot_start) {
+    // Not just below the boot section: the stock bootloader's WDRF path lands in erased flash
+    // (see README) and runs through it into the boot section again.
+    if (!b->app_running && b->avr->pc < b->app_end) {
         b->app_running = true;
         b->app_start_cycle = b->avr->cycle;
     }
@@ -226,10 +230,10 @@ void mega_state_json(const mega_t *b, jbuf_t *j) {
     jb_printf(j,
               "\"board\": {\"bootloader\": %s, \"boot_start\": %u, \"auto_reset\": %s, \"pty\": \"%s\", "
               "\"unplugged\": %s, \"dtr\": %s, \"host_opens\": %d, \"dtr_resets\": %u, \"power_ons\": %u, "
-              "\"in_bootloader\": %s, \"app_start_ms\": %.3f, \"boot_ms\": %.3f, \"rx_in_boot\": %llu, "
+              "\"pc\": %u, \"in_bootloader\": %s, \"app_start_ms\": %.3f, \"boot_ms\": %.3f, \"rx_in_boot\": %llu, "
               "\"rx_in_boot_total\": %llu}",
               b->bootloader ? "true" : "false", b->boot_start, b->auto_reset ? "true" : "false", b->link->path,
               b->unplugged ? "true" : "false", b->dtr ? "true" : "false", b->host_opens, b->dtr_resets, b->power_ons,
-              !b->app_running ? "true" : "false", b->app_running ? cycles_ms(b->app_start_cycle) : -1.0, boot_ms,
+              b->avr->pc, !b->app_running ? "true" : "false", b->app_running ? cycles_ms(b->app_start_cycle) : -1.0, boot_ms,
               (unsigned long long)(b->link->rx_in_boot - b->boot_rx_mark), (unsigned long long)b->link->rx_in_boot);
 }

@@ -16,6 +16,7 @@ typedef struct {
     link_t *link;
     bool bootloader;          // the boot section holds the bootloader and BOOTRST is set
     uint32_t boot_start;      // byte address of the boot section (0 without a bootloader)
+    uint32_t app_end;         // end of the sketch: above it the MCU runs the bootloader or erased flash
     bool auto_reset;          // opening the port resets the board (DTR through 100 nF to RESET)
     int inotify_fd, watch;    // opens and closes of the pty slave, i.e. DTR
     int host_opens;           // the host's open file descriptions of the slave
@@ -31,7 +32,7 @@ typedef struct {
 } mega_t;
 
 // Load a bootloader .hex into flash and set the fuses; 0 or -1 (message on stderr).
-int mega_load_bootloader(mega_t *b, avr_t *avr, const char *hex_path);
+int mega_load_bootloader(mega_t *b, avr_t *avr, const char *hex_path, uint32_t app_end);
 void mega_init(mega_t *b, avr_t *avr, link_t *link, bool auto_reset);
 // Start watching the pty slave for the host's opens (after every new pty).
 void mega_watch(mega_t *b);

@@ -53,17 +53,19 @@ class Handshake:
         self._last_sent = float("-inf")
         self._burst = 0
 
-    def begin(self, now: float, deadline: float | None, after_open: bool = False) -> bool:
+    def begin(self, now: float, deadline: float | None, after_open: bool = False, rebooting: bool = False) -> bool:
         """Start a handshake; True when HELLO should go out now.
 
         ``after_open``: the port was just (re)opened, which resets a board behind a real tty.
+        ``rebooting``: the MCU stopped answering while the host was sending, as when it resets
+        into its bootloader: our frames may have put it in programming mode, so wait it out.
         """
         self.active = True
         self.deadline = deadline
         self.hellos = self.silences = 0
-        if after_open and self.wait_for_boot:
+        if self.wait_for_boot and (after_open or rebooting):
             self.phase = SILENT
-            self._quiet_until = now + self.timing.quiet_s
+            self._quiet_until = now + (self.timing.backoff_s if rebooting else self.timing.quiet_s)
             return False
         return self._send(now)
 

@@ -17,6 +17,7 @@ from collections.abc import Iterable, Sequence
 
 from rovi.errors import FirmwareShutdown
 from rovi.link import messages as m
+from rovi.link.handshake import HelloTiming
 from rovi.link.session import LinkStats, Session, Telemetry
 
 EMULATOR, SIMAVR = "emulator", "simavr"
@@ -191,7 +192,7 @@ class Robot:
 def open_robot(port: str, baud: int | None = None, link_timeout_ms: int = m.LINK_TIMEOUT_MS,
                encoder_period_ms: int = 20, sonar_period_ms: int = 50, status_period_ms: int = 500,
                handshake_timeout_s: float = m.HANDSHAKE_TIMEOUT_MS / 1000, reconnect: bool = True,
-               boot: str = "auto", bootloader: bool = False) -> Robot:
+               boot: str = "auto", bootloader: bool = False, boot_timing: HelloTiming = HelloTiming()) -> Robot:
     """Connect and handshake. ``port`` is a device, a pyserial URL, ``emulator`` or ``simavr``.
 
     ``boot``: see Session (``auto`` waits for the board to boot on a real tty only).
@@ -213,7 +214,8 @@ def open_robot(port: str, baud: int | None = None, link_timeout_ms: int = m.LINK
             boot = "wait"
     session = Session(url, baud=baud, link_timeout_ms=link_timeout_ms, encoder_period_ms=encoder_period_ms,
                       sonar_period_ms=sonar_period_ms, status_period_ms=status_period_ms,
-                      handshake_timeout_s=handshake_timeout_s, reconnect=reconnect, boot=boot)
+                      handshake_timeout_s=handshake_timeout_s, reconnect=reconnect, boot=boot,
+                      boot_timing=boot_timing)
     try:
         session.connect()
     except BaseException:

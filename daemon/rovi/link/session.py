@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from rovi.errors import LinkClosed, LinkError, LinkTimeout, SchemaMismatch
 from rovi.link import messages as m
 from rovi.link.framing import OVERHEAD, DecoderStats, Frame, FrameDecoder, encode_frame
-from rovi.link.handshake import SEND, TIMEOUT, Handshake
+from rovi.link.handshake import SEND, TIMEOUT, Handshake, HelloTiming
 from rovi.link.transport import Transport
 from rovi.link.window import FAILED, RETRANSMIT, SendWindow, seq_before  # noqa: F401 (seq_before: API)
 
@@ -31,6 +31,9 @@ IDLE_PING_S = 0.5  # when nothing else goes out, a PING this often proves the MC
 REOPEN_S = 0.5  # between attempts to reopen a vanished port
 WINDOW_WAIT_MAX_S = 10.0  # longer than MAX_RETRIES retransmits at RTO_MAX_MS
 BOOT_MODES = ("auto", "wait", "immediate")  # link.boot: when HELLO may go out after opening the port
+# On a port whose board has a bootloader: a frame retransmitted this often with nothing at all
+# heard since it was first sent means the MCU went away (most likely reset): stop talking at once.
+SILENT_RETRIES = 1
 
 
 @dataclass(slots=True)
@@ -72,10 +75,12 @@ class Session:
         handshake_timeout_s: float = m.HANDSHAKE_TIMEOUT_MS / 1000,
         reconnect: bool = True,
         boot: str = "auto",
+        boot_timing: HelloTiming = HelloTiming(),
     ):
         """``boot``: ``wait`` stays silent after opening until the board has booted (a real tty,
         whose open resets the board into its bootloader); ``immediate`` says HELLO at once (a pty,
-        the emulator, a socket); ``auto`` picks by the port (Transport.resets_on_open)."""
+        the emulator, a socket); ``auto`` picks by the port (Transport.resets_on_open). ``boot_timing``:
+        the quiet periods of ``wait`` (rovi.link.handshake)."""
         if not m.LINK_TIMEOUT_MIN_MS <= link_timeout_ms <= m.LINK_TIMEOUT_MAX_MS:
             raise ValueError(
                 f"link_timeout_ms {link_timeout_ms} outside {m.LINK_TIMEOUT_MIN_MS}..{m.LINK_TIMEOUT_MAX_MS}"
@@ -84,6 +89,7 @@ class Session:
             raise ValueError(f"boot {boot!r}: one of {', '.join(BOOT_MODES)}")
         self.transport = Transport(url, baud)
         self.boot = boot
+        self.boot_timing = boot_timing
         self.hello = m.Hello(
             protocol_version=m.PROTOCOL_VERSION,
             schema_hash=m.SCHEMA_HASH,
@@ -152,7 +158,7 @@ class Session:
     def connect(self) -> m.Identify:
         """Open the port and handshake; raise LinkTimeout, SchemaMismatch or LinkError."""
         self.transport.open()
-        self._hello = Handshake(wait_for_boot=self.waits_for_boot)
+        self._hello = Handshake(wait_for_boot=self.waits_for_boot, timing=self.boot_timing)
         self._running = True
         self._thread = threading.Thread(target=self._io_loop, name="rovi-link", daemon=True)
         self._thread.start()
@@ -282,7 +288,7 @@ class Session:
             except Exception:  # a listener's bug must not kill the link thread
                 log.exception("link listener failed on %s", event)
 
-    def _begin_handshake(self, deadline: float | None, after_open: bool = False) -> None:
+    def _begin_handshake(self, deadline: float | None, after_open: bool = False, rebooting: bool = False) -> None:
         self.stats.state = CONNECTING
         self._window.clear()
         if self._window.seq == 0xFF:  # an answer seq of 0 would look like the boot IDENTIFY
@@ -290,7 +296,7 @@ class Session:
         # Retries reuse one seq: every answer then names the same next seq, and the MCU's
         # FIFO order guarantees a repeated HELLO is handled before our first command.
         self._hello_seq = self._window.next_seq()
-        if self._hello.begin(time.monotonic(), deadline, after_open=after_open):
+        if self._hello.begin(time.monotonic(), deadline, after_open=after_open, rebooting=rebooting):
             self._send_hello()
 
     def _send_hello(self) -> None:
@@ -485,6 +491,7 @@ class Session:
             self._write(wire)
 
     def _service_timers(self, now: float) -> None:
+        quiet = ""
         with self._lock:
             if self.state == CONNECTING:
                 action = self._hello.poll(now)
@@ -498,13 +505,22 @@ class Session:
                 return
             if self.state != UP:
                 return
+            oldest = self._window.pending[0] if self._window.pending else None
             action = self._window.timer(now)
-            if action == RETRANSMIT:
+            if action == RETRANSMIT and self._hello.wait_for_boot and oldest.retries >= SILENT_RETRIES \
+                    and self._last_rx < oldest.first_sent:
+                # Nothing heard since this frame went out: every further byte would keep a
+                # bootloader in programming mode. The port stays open.
+                self.stats.link_failures += 1
+                self._begin_handshake(deadline=None, rebooting=True)
+                self._acked.notify_all()
+                quiet = f"no answer to {oldest.msg.NAME} seq {oldest.seq} (MCU reset?); silent while it boots"
+            elif action == RETRANSMIT:
                 self._resend(self._window.retransmit_all(now))
                 return
-            if action == FAILED:
+            elif action == FAILED:
                 failed = self._window.pending[0]
-                reason = f"no ack for {failed.msg.NAME} seq {failed.seq} after {m.MAX_RETRIES} retransmits"
+                down = f"no ack for {failed.msg.NAME} seq {failed.seq} after {m.MAX_RETRIES} retransmits"
             else:
                 if now - self._last_tx > m.KEEPALIVE_MS / 1000:
                     for keepalive in self._keepalives:
@@ -515,4 +531,8 @@ class Session:
                 if now - self._last_tx > IDLE_PING_S:
                     self.send(m.Ping(nonce=0), block=False)
                 return
-        self._link_down(reason)
+        if quiet:
+            log.debug("link down: %s", quiet)
+            self._emit("link_down", quiet)
+            return
+        self._link_down(down)

@@ -1,0 +1,124 @@
+"""The session against a whole Mega 2560 in simavr: the real stk500v2 bootloader from Debian's
+arduino-core-avr in the boot section (BOOTRST set), the auto-reset circuit (opening the pty is a
+DTR reset) and USB power (replug). Times asserted are simulated milliseconds from the harness.
+
+The real board runs in real time; simavr runs at 0.3-1x real time on this shared machine, while
+the host's quiet periods are wall-clock. The host's timings are therefore stretched by the
+simulator's measured speed, so they span the same simulated time as on the board."""
+
+import os
+import time
+
+import pytest
+
+from rovi.link import messages as m
+from rovi.link.control import BackendProcess, wait_until
+from rovi.link.handshake import BOOT_QUIET_S, BOOTLOADER_EXIT_S, HelloTiming
+from rovi.link.robot import open_robot
+from rovi.link.simavr import BOOTLOADER_HEX
+
+from .conftest import _SIMAVR_MISSING
+
+pytestmark = [pytest.mark.skipif(_SIMAVR_MISSING is not None, reason=_SIMAVR_MISSING or ""),
+              pytest.mark.skipif(not BOOTLOADER_HEX.is_file(), reason=f"no {BOOTLOADER_HEX} (arduino-core-avr)")]
+
+# The stock bootloader waits ~0.83 s for a byte after a reset; this leaves room for load.
+HANDSHAKE_S = 5.0
+
+
+def sim_speed(proc, wall_s=0.4):
+    """Simulated seconds per wall second right now (at most 1: the harness paces to the wall)."""
+    t0, s0 = time.monotonic(), proc.state()["t_ms"]
+    time.sleep(wall_s)
+    return min(1.0, (proc.state()["t_ms"] - s0) / 1000 / (time.monotonic() - t0))
+
+
+@pytest.fixture
+def mega(tmp_path):
+    """A simulated Mega with its bootloader, reached through a stable name like /dev/rovi-mcu."""
+    link = tmp_path / "rovi-mcu"
+    proc = BackendProcess.start("simavr", args=["--bootloader", "--link", str(link)], timeout=300)
+    proc.link = str(link)
+    yield proc
+    proc.stop()
+
+
+@pytest.fixture
+def robots():
+    opened = []
+    yield opened
+    for robot in opened:
+        robot.close()
+
+
+def connect(mega, robots, **kwargs):
+    mega.stretch = 1 / max(0.1, 0.8 * sim_speed(mega))  # the host's waits, in simulated time
+    timing = HelloTiming(quiet_s=BOOT_QUIET_S * mega.stretch, backoff_s=BOOTLOADER_EXIT_S * mega.stretch)
+    robot = open_robot(mega.link, boot="wait", handshake_timeout_s=HANDSHAKE_S * mega.stretch,
+                       boot_timing=timing, **kwargs)
+    robots.append(robot)
+    return robot
+
+
+def test_session_is_silent_while_the_board_boots_after_the_dtr_reset(mega, robots):
+    assert mega.state()["board"]["dtr_resets"] == 0
+    t0 = time.monotonic()
+    robot = connect(mega, robots)
+    wall_s = time.monotonic() - t0
+    board = mega.state()["board"]
+    assert board["dtr_resets"] == 1  # opening the port reset the board
+    # Not one host byte reached the UART while the bootloader ran, so it never entered
+    # programming mode and started the sketch after its own wait.
+    assert board["rx_in_boot"] == 0 and board["rx_in_boot_total"] == 0
+    assert 500 <= board["boot_ms"] <= 1500
+    assert robot.state == "up" and wall_s < HANDSHAKE_S * mega.stretch
+    # The bootloader cleared MCUSR: the firmware must not pretend to know the cause.
+    assert robot.identify.reset_cause == 0
+    assert robot.wait_acked(robot.set_motors([80, 80]), 1) == m.Result.OK
+    assert wait_until(lambda: mega.state()["motors"][:2] == [80, 80], 1)
+
+
+def test_reopen_with_hupcl_cleared_does_not_reset_and_still_connects(mega, robots):
+    first = connect(mega, robots)
+    first.close()
+    before = mega.state()
+    second = connect(mega, robots)
+    after = mega.state()
+    # The first session cleared HUPCL, so DTR stayed up: no reset, and the sketch, which says
+    # nothing unasked, was reached after the quiet period.
+    assert after["board"]["dtr_resets"] == before["board"]["dtr_resets"] == 1
+    assert after["resets"] == before["resets"]
+    assert second.state == "up" and after["board"]["rx_in_boot_total"] == 0
+
+
+def test_replug_reconnects_through_the_bootloader(mega, robots):
+    robot = connect(mega, robots)
+    events = []
+    robot.add_listener(lambda event, detail: events.append(event))
+    mega.command({"cmd": "replug", "off_ms": 300})
+    assert wait_until(lambda: "link_down" in events, 3)
+    assert wait_until(lambda: robot.state == "up", HANDSHAKE_S * mega.stretch)
+    board = mega.state()["board"]
+    assert board["power_ons"] == 2 and os.path.realpath(mega.link) == board["pty"]
+    assert board["rx_in_boot_total"] == 0  # silent through the power-on and the DTR boot
+    assert events[-1] == "link_up" and robot.identify.reset_cause == 0
+    assert robot.wait_acked(robot.set_motors([60, 60]), 1) == m.Result.OK
+
+
+def test_watchdog_reset_comes_back_through_the_bootloader(mega, robots):
+    robot = connect(mega, robots)
+    events = []
+    robot.add_listener(lambda event, detail: events.append((event, detail)))
+    resets = mega.state()["resets"]
+    robot.set_motors([70, 70])
+    mega.command({"cmd": "hang"})
+    assert wait_until(lambda: mega.state()["resets"] == resets + 1, 3 * mega.stretch)
+    # Back within the bootloader's programming-mode timeout plus a boot, whether or not the host's
+    # last frames reached the bootloader (the session goes silent as soon as the MCU stops answering).
+    assert wait_until(lambda: robot.state == "up", (BOOTLOADER_EXIT_S + HANDSHAKE_S) * mega.stretch)
+    # The bootloader cleared MCUSR; the firmware's .noinit marker survived the reset (simavr keeps
+    # SRAM across resets, as the chip does), so the cause is still known.
+    assert robot.identify.reset_cause == m.ResetCause.WATCHDOG
+    assert mega.state()["motors"][:2] == [0, 0]
+    assert robot.wait_acked(robot.set_motors([60, 60]), 1) == m.Result.OK
+    assert wait_until(lambda: mega.state()["motors"][:2] == [60, 60], 1)
