@@ -96,6 +96,10 @@ class LinkConfig:
     sonar_period_ms: int = opt(50, lo=0, hi=1000)
     status_period_ms: int = opt(500, lo=0, hi=10000)
     handshake_timeout_s: float = opt(5.0, lo=0.1, hi=60.0)
+    boot: Literal["auto", "wait", "immediate"] = opt(
+        "auto", doc="when HELLO may go out after opening the port: wait = silent until the board has booted "
+        "(opening a real port resets a Mega into its bootloader, which stays in programming mode while bytes "
+        "arrive); immediate = at once (a pty, the emulator); auto = wait on a real serial device only")
 
     def validate(self, ctx: Context, path: KeyPath) -> None:
         if not self.port:
@@ -255,7 +259,7 @@ class ControlConfig:
 class WebConfig:
     """The web console: live view, detections, behaviour switches, threshold tuner (docs/control.md)."""
 
-    enabled: bool = opt(False, doc="off unless enabled; needs aiohttp (pip install 'rovi[web]')")
+    enabled: bool = opt(False, doc="off unless enabled")
     host: str = opt("127.0.0.1", doc="bind address; anything but loopback needs a token for changes")
     port: int = opt(8080, lo=0, hi=65535, doc="0: any free port (the URL is logged)")
     token: str | None = opt(None, doc="token for changes; default: generated into token_file on first start")

@@ -42,7 +42,8 @@ def default_robot_factory(link):
 
     return open_robot(link.port, baud=link.baud, link_timeout_ms=link.link_timeout_ms,
                       encoder_period_ms=link.encoder_period_ms, sonar_period_ms=link.sonar_period_ms,
-                      status_period_ms=link.status_period_ms, handshake_timeout_s=link.handshake_timeout_s)
+                      status_period_ms=link.status_period_ms, handshake_timeout_s=link.handshake_timeout_s,
+                      boot=link.boot)
 
 
 class Daemon:
