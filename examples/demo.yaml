@@ -45,3 +45,9 @@ logging:
 
 stats:
   interval_s: 2
+
+# The web console (live view, detections, behaviour switches, threshold tuner): its URL is logged
+# at start ("web console at http://127.0.0.1:PORT/"); port 0 takes any free port, so demos never collide.
+web:
+  enabled: true
+  port: 0
