@@ -44,6 +44,7 @@ def _run_into_closed_pipe(argv, timeout=30):
     ["qr", "read", "{image}"],
     ["world", "list", "--json"],
     ["check", "-c", "examples/demo.yaml"],
+    ["run", "--demo", "--duration", "60", "--print"],  # the report failed on every frame, for the minute
 ], ids=lambda a: " ".join(a).replace("{image}", "IMG"))
 def test_closed_pipe_is_a_quiet_exit(argv, image):
     argv = [a.replace("{image}", image) for a in argv]

@@ -10,7 +10,7 @@ import argparse
 import json
 import sys
 
-from rovi.cli.common import number
+from rovi.cli.common import number, on_closed_pipe
 from rovi.config import DEFAULT_PATH
 
 DEMO_SECONDS = 8.0
@@ -48,6 +48,31 @@ def enable_print(config, stream) -> list:
     return reports
 
 
+class _StopOnClosedPipe:
+    """stdout for --print: when its reader goes away (``| head``) the daemon stops as it would on
+    SIGTERM (motors stopped, camera closed) instead of the report behaviour failing on every frame."""
+
+    def __init__(self, stream, daemon) -> None:
+        self._stream, self._daemon = stream, daemon
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._closed()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._closed()
+
+    def _closed(self) -> None:
+        on_closed_pipe()
+        self._daemon.request_stop("stdout closed")
+
+
 def _run(args: argparse.Namespace) -> int:
     from rovi.config import load_config
     from rovi.resources import data_path
@@ -57,13 +82,15 @@ def _run(args: argparse.Namespace) -> int:
     path = str(data_path("examples", "demo.yaml")) if args.demo else (args.config or DEFAULT_PATH)
     config = load_config(path)
     duration = args.duration if args.duration is not None else (DEMO_SECONDS if args.demo else None)
-    if args.print:
-        enable_print(config, sys.stdout)
     logs.setup(config.logging.level, "stderr" if args.demo else config.logging.target)
     daemon = Daemon(config)
+    if args.print:
+        enable_print(config, _StopOnClosedPipe(sys.stdout, daemon))
     daemon.install_signal_handlers()
     daemon.start()
     status = daemon.run(duration=duration)
+    if daemon.exit_reason == "stdout closed":
+        return on_closed_pipe()
     if args.demo:
         s = daemon.stats.summary(daemon.slot.dropped, reset_rate=False)
         moves = daemon.robot.stats.tx_frames if daemon.robot else 0
