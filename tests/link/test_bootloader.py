@@ -122,3 +122,41 @@ def test_watchdog_reset_comes_back_through_the_bootloader(mega, robots):
     assert mega.state()["motors"][:2] == [0, 0]
     assert robot.wait_acked(robot.set_motors([60, 60]), 1) == m.Result.OK
     assert wait_until(lambda: mega.state()["motors"][:2] == [60, 60], 1)
+
+
+# ---------------------------------------------------------------- reset causes without a bootloader
+# (a board flashed over ISP with BOOTRST unprogrammed: MCUSR reaches the sketch)
+
+@pytest.fixture
+def bare(tmp_path):
+    link = tmp_path / "rovi-mcu"
+    proc = BackendProcess.start("simavr", args=["--link", str(link)], timeout=300)
+    proc.link = str(link)
+    yield proc
+    proc.stop()
+
+
+def test_power_on_is_reported_after_a_replug_without_bootloader(bare, robots):
+    robot = open_robot(bare.link)
+    robots.append(robot)
+    bare.command({"cmd": "replug", "off_ms": 200})
+    assert wait_until(lambda: robot.state != "up", 3)
+    assert wait_until(lambda: robot.state == "up", 10)
+    # SRAM came up as noise: the .noinit watchdog marker must not match it by accident.
+    assert robot.identify.reset_cause == m.ResetCause.POWER_ON
+
+
+def test_a_stall_then_an_external_reset_is_not_reported_as_watchdog(bare, robots):
+    robot = open_robot(bare.link)
+    robots.append(robot)
+    events = []
+    robot.add_listener(lambda event, detail: events.append(event))
+    resets = bare.state()["resets"]
+    t_hang = bare.command({"cmd": "hang"})["t_ms"]
+    # Past WATCHDOG_MARK_MS (150: the marker is written) and before the 250 ms watchdog fires.
+    assert wait_until(lambda: bare.state()["t_ms"] >= t_hang + 170, 3, poll=0.002)
+    reply = bare.command({"cmd": "reset"})
+    if bare.state()["resets"] != resets + 1 or reply["t_ms"] > t_hang + 240:
+        pytest.skip("the watchdog fired before the reset command landed (machine too loaded)")
+    assert wait_until(lambda: "mcu_reset" in events and robot.state == "up", 5)
+    assert robot.identify.reset_cause == m.ResetCause.EXTERNAL
