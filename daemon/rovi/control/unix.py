@@ -112,7 +112,7 @@ class _Handler(socketserver.StreamRequestHandler):
             d = core.pipeline.decision
             if latest is not None and latest.seq != seq:
                 seq = latest.seq
-                line = {"seq": latest.seq, "t": round(latest.t, 4), "size": list(latest.size),
+                line = {"seq": latest.seq, "t_s": round(latest.t, 4), "size": list(latest.size),
                         "detections": [x.to_json() for x in latest.detections],
                         "decision": {"source": d.source, "motors": list(d.motors),
                                      "reason": d.proposal.reason if d.proposal else ""} if d else None}
