@@ -12,6 +12,7 @@ from rovi.cli.common import number
 TARGETS = {
     "link": ("rovi.link.bench", ("frames",)),
     "firmware": ("rovi.link.simavr_bench", ("frames", "seconds", "baud")),
+    "boot": ("rovi.link.boot_bench", ()),
     "vision": ("rovi.vision.bench", ("frames", "seconds")),
     "pipeline": ("rovi.service.bench", ("frames", "seconds")),
     "world": ("rovi.world.bench", ("frames",)),
