@@ -30,6 +30,10 @@ def rovi(capsys):
     ["run", "--demo", "--duration", "nan"],      # ran for ever
     ["run", "--demo", "--duration", "inf"],
     ["run", "--demo", "--duration", "-1"],
+    ["world", "run", "demo", "--duration", "nan"],
+    ["world", "run", "demo", "--seeds", "0"],   # ran nothing and judged it
+    ["world", "tune", "--step-deg", "4000"],
+    ["emulate", "--seed", "x"],
 ], ids=lambda a: " ".join(a))
 def test_bad_numbers_and_flags_exit_two_before_running(rovi, argv):
     result = rovi(*argv)
@@ -64,3 +68,10 @@ def test_commands_have_a_description(rovi, command):
     out = rovi(command, "--help").stdout
     body = out.split("\n\n")[1]  # after the usage paragraph
     assert not body.startswith(("positional arguments", "options")), out
+
+
+def test_integers_take_decimal_with_leading_zeros_and_hex():
+    from rovi.cli.common import number
+
+    parse = number(int, 0)
+    assert parse("08") == 8 and parse("0x1F") == 31 and parse("12") == 12

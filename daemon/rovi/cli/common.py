@@ -24,7 +24,9 @@ def number(kind: type = float, lo: float | None = None, hi: float | None = None,
 
     def parse(text: str):
         try:
-            value = int(text, 0) if kind is int else float(text)
+            # int: decimal (leading zeros too) or 0x/0o/0b
+            value = (int(text) if text.strip().lstrip("+-").isdigit() else int(text, 0)) if kind is int \
+                else float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}")
         if kind is not int and not math.isfinite(value):

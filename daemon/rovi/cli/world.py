@@ -6,6 +6,10 @@ import argparse
 import json
 import sys
 
+from rovi.cli.common import number
+
+SECONDS = number(float, 0, 3600, lo_open=True)  # world seconds: (0, 3600]
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("world", help="run the daemon closed loop in a simulated world",
@@ -16,10 +20,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("scenario", help="a shipped scenario's name (rovi world list) or a scenario file")
     run.add_argument("--backend", choices=("emulator", "simavr"), default="emulator",
                      help="the firmware: the Python emulator or the real ELF in simavr")
-    run.add_argument("--seed", type=_count, default=None, help="world seed (noise, slip)")
-    run.add_argument("--seeds", type=_count, default=None, metavar="N",
+    run.add_argument("--seed", type=number(int, 0), default=None, help="world seed (noise, slip)")
+    run.add_argument("--seeds", type=number(int, 1), default=None, metavar="N",
                      help="run seeds 0..N-1 one after another and report each and the worst value per criterion")
-    run.add_argument("--duration", type=_seconds, default=None, help="override the scenario's world seconds")
+    run.add_argument("--duration", type=SECONDS, default=None, help="override the scenario's world seconds")
     run.add_argument("--json", action="store_true", help="print the result as one JSON object")
     run.add_argument("--plot", metavar="PNG", help="write the top-down picture of the run")
     run.add_argument("--video", metavar="MP4", help="write what the camera saw")
@@ -39,10 +43,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     tune.add_argument("--backend", choices=("emulator", "simavr"), default="emulator")
     tune.add_argument("--rule", choices=("pd", "tyreus_luyben", "no_overshoot", "some_overshoot", "classic"),
                       default="pd", help="tuning rule from (Ku, Tu); heading needs no integral (default pd)")
-    tune.add_argument("--relay-rps", type=_seconds, default=1.0, help="relay turn rate, rad/s")
-    tune.add_argument("--step-deg", type=_seconds, default=90.0)
-    tune.add_argument("--seconds", type=_seconds, default=8.0, help="relay duration (each step: half of it)")
-    tune.add_argument("--seed", type=_count, default=None)
+    tune.add_argument("--relay-rps", type=number(float, 0, 20, lo_open=True), default=1.0,
+                      help="relay turn rate, rad/s (0..20)")
+    tune.add_argument("--step-deg", type=number(float, 0, 360, lo_open=True), default=90.0,
+                      help="heading step for the comparison, degrees (0..360)")
+    tune.add_argument("--seconds", type=SECONDS, default=8.0, help="relay duration (each step: half of it)")
+    tune.add_argument("--seed", type=number(int, 0), default=None)
     tune.add_argument("--json", action="store_true", help="one line (default: indented)")
     tune.set_defaults(func=_tune)
     plot = cmds.add_parser("plot", help="draw a truth log (rovi world run --log) over its world")
@@ -50,20 +56,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     plot.add_argument("log", help="the truth log (JSON lines)")
     plot.add_argument("-o", "--output", required=True, metavar="PNG")
     plot.set_defaults(func=_plot)
-
-
-def _count(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError("must be >= 0")
-    return value
-
-
-def _seconds(text: str) -> float:
-    value = float(text)
-    if not 0 < value <= 3600:  # also refuses nan
-        raise argparse.ArgumentTypeError("must be in (0, 3600]")
-    return value
 
 
 def _tune(args: argparse.Namespace) -> int:
