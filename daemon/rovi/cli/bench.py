@@ -16,6 +16,7 @@ TARGETS = {
     "vision": ("rovi.vision.bench", ("frames", "seconds")),
     "pipeline": ("rovi.service.bench", ("frames", "seconds")),
     "world": ("rovi.world.bench", ("frames",)),
+    "qr": ("rovi.vision.qr_bench", ()),
 }
 MIN_FRAMES = {"pipeline": 1000}  # fewer frames than this give no stable percentile
 

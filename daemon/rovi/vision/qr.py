@@ -1,7 +1,7 @@
 """QR codes: several per frame, with their corners, decoded by a chain of passes.
 
 The order was chosen by measuring on the 55 real photos of ``shared/testdata/qr-photos``
-(``benchmark_photos``): zxing-cpp alone reads 52 of them in well under a millisecond, so it
+(``rovi bench qr``, ``rovi.vision.qr_bench``): zxing-cpp alone reads 52 of them in well under a millisecond, so it
 runs first on the grey frame and a later pass runs only when nothing was decoded yet. Two
 fallbacks rescued one photo each: a 2x area downscale (a code printed on a textured
 cracker) and a "white threshold" for artistic codes whose dark modules are filled with a
@@ -10,14 +10,17 @@ they are available as passes but not in the default chain. The one photo still m
 (set2/13) decodes, with zxing-cpp and pyzbar alike, to "photography" where its ``.txt``
 says "photograph".
 
+When the zxing pass locates a symbol (its finder patterns) but cannot decode it, a second pass
+("rescue") retries that symbol's region alone with other binarisations, sharpening and a 2x
+upscale, cheapest first. It was chosen on degraded copies (smaller, blurred, JPEG...) of set1
+and checked on those of set2, held out; frames without a located symbol never pay for it.
+
 Payloads are untrusted: they are only ever carried as text (``label``) and never
 interpreted. Bytes that are not valid text are replaced, not trusted.
 """
 
 from __future__ import annotations
 
-import statistics
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -46,13 +49,15 @@ class _Found:
     text: str
     corners: np.ndarray  # 4x2 float, symbol order, in the coordinates of the image the pass saw
     engine: str
+    stage: str = ""  # set by the rescue pass: which variant decoded it
 
 
 def _normalise(text: str) -> str:
     return text.replace("\r\n", "\n")
 
 
-def _zxing(gray: np.ndarray, binarizer: str = "LocalAverage") -> list[_Found]:
+def _zxing(gray: np.ndarray, binarizer: str = "LocalAverage", failed: list[np.ndarray] | None = None) -> list[_Found]:
+    """Decoded codes; with ``failed``, the corners of symbols located but not decoded go there."""
     import zxingcpp
 
     found = []
@@ -63,12 +68,75 @@ def _zxing(gray: np.ndarray, binarizer: str = "LocalAverage") -> list[_Found]:
         # control characters as "<SOH>" and so changes the payload.
         text_mode=zxingcpp.TextMode.Plain,
         binarizer=getattr(zxingcpp.Binarizer, binarizer),
+        return_errors=failed is not None,
     ):
         pos = code.position
         pts = [pos.top_left, pos.top_right, pos.bottom_right, pos.bottom_left]
         corners = np.array([[p.x, p.y] for p in pts], dtype=np.float64)
-        found.append(_Found(code.text, corners, "zxing-cpp"))
+        if code.valid:
+            found.append(_Found(code.text, corners, "zxing-cpp"))
+        elif failed is not None:
+            failed.append(corners)
     return found
+
+
+def _sharpen(gray: np.ndarray, sigma: float = 1.5, amount: float = 1.5) -> np.ndarray:
+    blurred = cv2.GaussianBlur(gray, (0, 0), sigma)
+    return cv2.addWeighted(gray, 1 + amount, blurred, -amount, 0)
+
+
+def _otsu(gray: np.ndarray) -> np.ndarray:
+    return cv2.threshold(gray, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)[1]
+
+
+def _up2(gray: np.ndarray) -> np.ndarray:
+    return cv2.resize(gray, None, fx=2, fy=2, interpolation=cv2.INTER_CUBIC)
+
+
+# The rescue's variants of a located-but-undecoded symbol, cheapest first: (name, image -> image,
+# scale of the result, binariser). Chosen on degraded copies of set1 only (see benchmark_photos).
+RESCUES = (
+    ("global", lambda g: g, 1.0, "GlobalHistogram"),
+    ("otsu", _otsu, 1.0, "LocalAverage"),
+    ("sharpen", _sharpen, 1.0, "LocalAverage"),
+    ("sharpen_wide", lambda g: _sharpen(g, 3.0, 2.0), 1.0, "LocalAverage"),  # heavier blur
+    ("upscale", _up2, 2.0, "LocalAverage"),
+    ("sharpen_upscale", lambda g: _sharpen(_up2(g), 2.0, 1.5), 2.0, "LocalAverage"),
+)
+MAX_RESCUES = 3  # symbols per frame given a second pass: bounds the time on a busy frame
+
+
+def _regions(failed: list[np.ndarray], found: list[_Found], shape: tuple[int, ...]) -> list[tuple[int, int, int, int]]:
+    """Boxes around located symbols nothing decoded (one per symbol: zxing-cpp reports some twice)."""
+    boxes: list[tuple[int, int, int, int]] = []
+    centres = [f.corners.mean(axis=0) for f in found]
+    for quad in failed:
+        centre, size = quad.mean(axis=0), float(np.ptp(quad, axis=0).max())
+        if size < 8 or any(np.linalg.norm(centre - c) < max(8.0, size / 2) for c in centres):
+            continue
+        centres.append(centre)
+        pad = 0.6 * size + 8  # the quiet zone, and corners zxing-cpp placed a little inside
+        x0, y0 = (max(0, int(v - pad)) for v in quad.min(axis=0))
+        x1, y1 = int(min(shape[1], quad[:, 0].max() + pad)), int(min(shape[0], quad[:, 1].max() + pad))
+        boxes.append((x0, y0, x1, y1))
+        if len(boxes) == MAX_RESCUES:
+            break
+    return boxes
+
+
+def _rescue(gray: np.ndarray, failed: list[np.ndarray], found: list[_Found]) -> list[_Found]:
+    """Second pass on the symbols the first pass located but could not decode."""
+    rescued: list[_Found] = []
+    for x0, y0, x1, y1 in _regions(failed, found, gray.shape):
+        roi = np.ascontiguousarray(gray[y0:y1, x0:x1])
+        for name, variant, scale, binarizer in RESCUES:
+            codes = _zxing(variant(roi), binarizer)
+            if codes:
+                # Back to frame pixels: undo the scale (pixel centres), then the crop.
+                rescued += [_Found(c.text, (c.corners + 0.5) / scale - 0.5 + (x0, y0), c.engine, f"rescue_{name}")
+                            for c in codes]
+                break
+    return rescued
 
 
 def _pyzbar(gray: np.ndarray) -> list[_Found]:
@@ -139,6 +207,9 @@ class QRDetector(Detector):
         passes: list[str] = field(default_factory=lambda: list(DEFAULT_PASSES))
         white_threshold: int = 220
         max_codes: int = 16
+        # A symbol the zxing pass locates (finder patterns) but cannot decode gets a second pass
+        # on its region: other binarisations, sharpening, 2x upscaling (RESCUES).
+        rescue: bool = True
 
         def __post_init__(self):
             if not isinstance(self.passes, list) or not self.passes:
@@ -150,6 +221,8 @@ class QRDetector(Detector):
                 raise ValueError("white_threshold: must be a whole number between 1 and 254")
             if not _whole(self.max_codes) or self.max_codes < 1:
                 raise ValueError("max_codes: must be a whole number, at least 1")
+            if not isinstance(self.rescue, bool):
+                raise ValueError("rescue: must be true or false")
 
     def __init__(self, params: "QRDetector.Params | None" = None):
         super().__init__(params)
@@ -161,7 +234,13 @@ class QRDetector(Detector):
         if gray.shape[0] < 21 or gray.shape[1] < 21:
             return []  # smaller than a version-1 code at one pixel per module
         for stage, run in self._chain:
-            found = run(gray)
+            if stage == "zxing" and self.params.rescue:
+                failed: list[np.ndarray] = []
+                found = _zxing(gray, failed=failed)
+                if failed:
+                    found += _rescue(gray, failed, found)
+            else:
+                found = run(gray)
             if found:
                 return [_detection(f, stage) for f in _unique(found)[: self.params.max_codes]]
         return []
@@ -209,7 +288,7 @@ def _detection(f: _Found, stage: str) -> QRDetection:
     corners = tuple((float(x), float(y)) for x, y in f.corners)
     return QRDetection(
         detector="qr", label=_normalise(f.text), center=(float(xs.mean()), float(ys.mean())),
-        bbox=bbox, corners=corners, engine=f.engine, stage=stage,
+        bbox=bbox, corners=corners, engine=f.engine, stage=f.stage or stage,
     )
 
 
@@ -228,50 +307,3 @@ def load_photos(path: Path) -> list[tuple[Path, str]]:
     if not pairs:
         raise VisionError(f"{path}: no N.png photos with N.txt expectations")
     return pairs
-
-
-def benchmark_photos(path: Path | str | None = None, engines: bool = True) -> dict[str, Any]:
-    """Score and per-photo time of the default chain (and of each engine alone) on real photos.
-
-    Figures, not a test: one thread, the decode only (the image is read before timing).
-    """
-    path = Path(path) if path is not None else default_photo_dir()
-    photos = [(p, cv2.imread(str(p), cv2.IMREAD_UNCHANGED), want) for p, want in load_photos(path)]
-    threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
-        chains = {"pipeline": list(DEFAULT_PASSES)}
-        if engines:
-            chains.update({"zxing-cpp": ["zxing"], "pyzbar": ["pyzbar"], "opencv": ["opencv"],
-                           "all_engines": ["zxing", "pyzbar", "opencv"]})
-        figures: dict[str, Any] = {"photos": len(photos), "path": str(path)}
-        for label, passes in chains.items():
-            figures[label] = _score(QRDetector(QRDetector.Params(passes=passes)), photos)
-    finally:
-        cv2.setNumThreads(threads)
-    return figures
-
-
-def _score(detector: QRDetector, photos: list[tuple[Path, np.ndarray, str]]) -> dict[str, Any]:
-    times, missed, stages = [], [], {}
-    for path, image, want in photos:
-        start = time.perf_counter()
-        found = detector.detect(image)
-        times.append((time.perf_counter() - start) * 1000)
-        hit = next((d for d in found if d.label == want), None)
-        if hit is None:
-            missed.append(f"{path.parent.name}/{path.name}")
-        else:
-            stages[hit.stage] = stages.get(hit.stage, 0) + 1
-    return {
-        "score": len(photos) - len(missed), "median_ms": round(statistics.median(times), 3),
-        "p90_ms": round(sorted(times)[int(0.9 * (len(times) - 1))], 3), "max_ms": round(max(times), 3),
-        "missed": missed, "stages": stages,
-    }
-
-
-if __name__ == "__main__":  # python -m rovi.vision.qr [PHOTO_DIR]: the figures as JSON
-    import json
-    import sys
-
-    print(json.dumps(benchmark_photos(sys.argv[1] if len(sys.argv) > 1 else None), indent=1))
