@@ -101,7 +101,7 @@ def test_slowing_limits_whoever_drives_and_never_wins_itself():
     decision = arbiter.decide([limit, drive], 0.0)
     for t in (0.5, 1.0, 1.5):  # past the acceleration ramp
         decision = arbiter.decide([limit, drive], t)
-    assert decision.source == "goto"
+    assert decision.source == "goto" and decision.limit is limit
     assert decision.twist.vx == pytest.approx(0.25 * ROBOT.max_speed_mps)
     assert decision.twist.omega == pytest.approx(0.25 * ROBOT.max_omega_rps)
     # Without the limit the same proposal runs at the robot's own limits.

@@ -27,6 +27,7 @@ class Decision:
     motors: tuple[int, ...]  # value per motor channel (PWM or ticks/s, per pid.motor_mode)
     proposal: Proposal | None = None
     steer_us: int | None = None
+    limit: Proposal | None = None  # the proposal whose speed_limit capped this decision (its reason says why)
 
     @property
     def moving(self) -> bool:
@@ -86,7 +87,8 @@ class Arbiter:
             self.twist = Twist()
             return self._decision(best.source, best)
         r = self.robot
-        scale = min((p.speed_limit for p in candidates if p.speed_limit is not None), default=1.0)
+        limit = min((p for p in candidates if p.speed_limit is not None), key=lambda p: p.speed_limit, default=None)
+        scale = limit.speed_limit if limit is not None else 1.0
         v_max, w_max = r.max_speed_mps * scale, r.max_omega_rps * scale
         target = Twist(_clamp(best.vx, v_max), _clamp(best.vy, v_max), _clamp(best.omega, w_max))
         dv, dw = r.max_accel_mps2 * dt, r.max_alpha_rps2 * dt
@@ -94,12 +96,12 @@ class Arbiter:
         self.twist = Twist(_clamp(self.twist.vx, v_max), _clamp(self.twist.vy, v_max), _clamp(self.twist.omega, w_max))
         self.twist = Twist(_approach(self.twist.vx, target.vx, dv), _approach(self.twist.vy, target.vy, dv),
                            _approach(self.twist.omega, target.omega, dw))
-        return self._decision(best.source, best)
+        return self._decision(best.source, best, limit)
 
-    def _decision(self, source: str, proposal: Proposal | None) -> Decision:
+    def _decision(self, source: str, proposal: Proposal | None, limit: Proposal | None = None) -> Decision:
         wheels = self.kinematics.inverse(self.twist)
         steer_us = None
         if wheels.steer_rad is not None:
             s = self.robot.steering
             steer_us = int(round(s.center_us + s.us_per_rad * wheels.steer_rad))
-        return Decision(source, self.twist, wheels, self.drive.values(wheels), proposal, steer_us)
+        return Decision(source, self.twist, wheels, self.drive.values(wheels), proposal, steer_us, limit)
