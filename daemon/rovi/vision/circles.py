@@ -16,7 +16,7 @@ Config (``detectors.circles``)::
       param2: 0.85             # alt: circle perfectness 0-1; gradient: accumulator votes
       max_circles: 8           # per colour
       min_fill: 0.9            # share of each circle the colour must cover
-      max_deviation: 0.03      # RMS radial deviation of the outline near the circle, / radius (+ 0.5 px)
+      max_deviation: 0.02      # RMS radial deviation of the outline near the circle, / radius (+ 0.25 px)
 
 The masks are smoothed before the transform so their staircase edges give clean gradients;
 each circle found is then refitted (least squares) to the mask's edge points near it, which
@@ -63,7 +63,7 @@ class CirclesDetector(masks.ColorBased):
         param2: float = opt(0.85, lo=1e-6, doc="alt: circle perfectness 0-1; gradient: accumulator votes")
         max_circles: int = opt(8, lo=1, doc="per colour")
         min_fill: float = opt(0.9, lo=0.0, hi=1.0, doc="share of the circle the colour's blob must cover")
-        max_deviation: float = opt(0.03, lo=0.0, hi=1.0, doc="RMS radial deviation of the blob's outline / radius")
+        max_deviation: float = opt(0.02, lo=0.0, hi=1.0, doc="RMS radial deviation of the blob's outline / radius")
 
         def validate(self):
             if self.max_radius and self.max_radius < self.min_radius:
@@ -118,8 +118,8 @@ def round_enough(mask: np.ndarray, edge: np.ndarray, x: float, y: float, r: floa
     ``fill``: the share of the circle the mask covers (a crescent or a blob's edge scores low).
     ``deviation``: the RMS distance of the outline points near the circle from it, over r. A
     hexagon's outline swings between 0.87 and 1 of its circumradius, about 0.04 r RMS from the
-    best circle; a disc's staircase outline stays within half a pixel. Half a pixel is allowed
-    on top, so small discs are not held to a tolerance finer than their pixels.
+    best circle; a disc's staircase outline stays within a third of a pixel. A quarter pixel is
+    allowed on top, so small discs are not held to a tolerance finer than their pixels.
     """
     if r <= 0:
         return False
@@ -132,7 +132,7 @@ def round_enough(mask: np.ndarray, edge: np.ndarray, x: float, y: float, r: floa
     near = d[np.abs(d - r) <= 0.25 * r]  # outline points of this circle, not of a blob touching it
     if len(near) < 8:
         return False
-    return float(np.sqrt(np.mean((near - r) ** 2))) <= max_deviation * r + 0.5
+    return float(np.sqrt(np.mean((near - r) ** 2))) <= max_deviation * r + 0.25
 
 
 def _refine(edge: np.ndarray, x: float, y: float, r: float, band: float = 2.5) -> tuple[float, float, float]:
