@@ -130,6 +130,7 @@ def run(args) -> dict:
             "fps": round(fps, 1),
             "capture_dropped": slot.dropped,
             "frames": frames_total,
+            "latency_frames": len(totals),  # frames whose SET_MOTORS reached the wire: what the latency is of
             "size": f"{WIDTH}x{HEIGHT}",
             "detectors": [d.name for d in config.detectors],
             "workers": config.workers,
