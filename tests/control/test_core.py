@@ -10,6 +10,7 @@ import pytest
 
 from rovi.control.core import LEASE_TICK_S, Who
 from rovi.errors import ControlError
+from rovi.link.messages import ShutdownReason
 from rovi.link.control import wait_until
 from rovi.vision import thresholds
 
@@ -92,14 +93,17 @@ def test_estop_stops_at_once_and_stays_latched_until_resume(served, core):
     assert wait_until(lambda: turning(served), 5)
     t0 = time.monotonic()
     assert core.estop(ME)["stop_acked"] is True
-    assert [r.t for r in emu.received_of("STOP") if r.t >= t0], "no STOP reached the emulator"
+    stops = [r for r in emu.received_of("STOP") if r.t >= t0]
+    assert stops and stops[0].msg.latch == 1, "no latched STOP reached the emulator"
     assert wait_until(lambda: not turning(served), 1)
+    assert emu.state()["shutdown_reason"] == ShutdownReason.HOST_ESTOP  # the firmware latched it too
     core.run(ME, True)  # running on is not a resume
     core.enable(ME, "color_track")
     time.sleep(0.5)
     assert not turning(served) and core.status(ME)["state"] == "estop"
     assert all(v == 0 for r in emu.received_of("SET_MOTORS") if r.t > t0 + 0.1 for v in r.msg.values)
     core.resume(ME)
+    assert emu.state()["shutdown_reason"] == ShutdownReason.NONE
     assert wait_until(lambda: turning(served), 5)
 
 

@@ -25,7 +25,8 @@ from typing import Any, Callable
 
 from rovi.config.fields import Context, build, is_invalid
 from rovi.control.tuning import Tuner, is_colour
-from rovi.errors import ControlError
+from rovi.errors import ControlError, LinkError
+from rovi.link.messages import ShutdownReason
 from rovi.motion.behaviour import Behaviour, Perception, Proposal
 from rovi.service.logs import event
 
@@ -270,13 +271,28 @@ class ControlCore:
         return {"running": on, "estop": self.gate.estop}
 
     def estop(self, who: Who) -> dict:
-        self.gate.estop = True  # the gate's stop wins from the next tick on...
-        acked = self.daemon.actuator.stop()  # ...and STOP goes out now
-        self._log(who, "e-stop (latched until resume)", logging.WARNING)
+        """Latched twice: the host's gate proposes stop from the next tick on, and STOP with latch=1 puts the
+        firmware in its HOST_ESTOP shutdown, where it refuses motor commands until a new HELLO."""
+        self.gate.estop = True
+        try:
+            acked = self.daemon.robot.stop(latch=True, timeout=0.2)
+        except LinkError:
+            acked = False  # the link is down: the firmware's deadman has stopped the motors
+        self._log(who, "e-stop (latched until resume)" + ("" if acked else "; STOP not acked"), logging.WARNING)
         return {"estop": True, "stop_acked": acked}
 
     def resume(self, who: Who) -> dict:
+        """Clear the e-stop: HELLO again to lift the firmware's latch, then let the gate open."""
+        robot = self.daemon.robot
         was = self.gate.estop
+        if robot.session.shutdown_reason == ShutdownReason.HOST_ESTOP:
+            try:
+                robot.session.rehandshake()
+            except LinkError as exc:
+                raise ControlError(f"resume: the firmware's e-stop latch did not clear: {exc}", "link") from None
+            pid = self.daemon.config.pid
+            if pid.motor_mode == "ticks":  # as at start: the wheel PID gains go with a new session
+                robot.set_pid(pid.wheel.kp, pid.wheel.ki, pid.wheel.kd, pid.wheel.period_ms)
         self.gate.estop = False
         self._log(who, "resume (e-stop cleared)" if was else "resume (no e-stop was latched)")
         return {"estop": False, "running": self.gate.running}
