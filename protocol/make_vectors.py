@@ -97,8 +97,8 @@ def malformed_vectors() -> list[dict]:
     return [{"name": n, "valid": False, "reason": r, "wire": w.hex(), "to": "mcu"} for n, w, r in cases]
 
 
-def main() -> int:
-    OUT.mkdir(parents=True, exist_ok=True)
+def main(out: Path = OUT) -> int:
+    out.mkdir(parents=True, exist_ok=True)
     vectors = [valid_vector(seq, msg) for seq, msg in EXAMPLES]
     for v in vectors:
         v["to"] = "mcu" if m.MESSAGES[v["id"]].DIR == "host" else "host"
@@ -108,10 +108,11 @@ def main() -> int:
         "crc.json": [{"name": "check_123456789", "data": b"123456789".hex(), "crc16": 0x6F91}],
     }
     for name, data in files.items():
-        (OUT / name).write_text(json.dumps(data, indent=1) + "\n")
-        print(f"wrote protocol/vectors/{name} ({len(data)} vectors)")
+        (out / name).write_text(json.dumps(data, indent=1) + "\n")
+        print(f"wrote {out / name} ({len(data)} vectors)")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # an optional folder instead of protocol/vectors: the staleness test writes a fresh set there
+    sys.exit(main(Path(sys.argv[1]) if len(sys.argv) > 1 else OUT))

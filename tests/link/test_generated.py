@@ -1,5 +1,6 @@
 """The protocol's single source of truth: generated tables are fresh and agree with the spec."""
 
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -20,13 +21,10 @@ def test_generated_files_are_not_stale():
 def test_golden_vectors_are_not_stale(tmp_path):
     """make_vectors.py reproduces the checked-in vectors (they change with the schema)."""
     before = {p.name: p.read_text() for p in (ROOT / "protocol" / "vectors").glob("*.json")}
-    script = (ROOT / "protocol" / "make_vectors.py").read_text().replace(
-        'OUT = ROOT / "protocol" / "vectors"', f"OUT = __import__('pathlib').Path({str(tmp_path)!r})")
-    runner = tmp_path / "make_vectors.py"
-    runner.write_text(script.replace("Path(__file__).resolve().parent.parent", f"Path({str(ROOT)!r})"))
-    subprocess.run([sys.executable, str(runner)], check=True, capture_output=True, timeout=60)
+    subprocess.run([sys.executable, str(ROOT / "protocol" / "make_vectors.py"), str(tmp_path)], check=True,
+                   capture_output=True, timeout=60)
     after = {p.name: p.read_text() for p in tmp_path.glob("*.json")}
-    assert after == before
+    assert before and after == before
 
 
 def test_schema_hash_is_in_both_outputs():
@@ -54,8 +52,10 @@ def test_every_message_fits_the_avr_buffer():
 
 
 def test_doc_edits_do_not_change_the_hash():
-    sys.path.insert(0, str(ROOT / "protocol"))
-    import generate
+    # loaded from its file: putting protocol/ on sys.path would leak into every later test
+    loader_spec = importlib.util.spec_from_file_location("rovi_protocol_generate", ROOT / "protocol" / "generate.py")
+    generate = importlib.util.module_from_spec(loader_spec)
+    loader_spec.loader.exec_module(generate)
 
     spec = yaml.safe_load((ROOT / "protocol" / "spec.yaml").read_text())
     base = generate.schema_hash(spec)
