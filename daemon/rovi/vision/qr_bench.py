@@ -24,7 +24,7 @@ from rovi.errors import VisionError
 from rovi.vision.qr import DEFAULT_PASSES, QRDetector, default_photo_dir, load_photos
 
 DEV_SETS = ("set1",)  # the rescue's variants were chosen on degraded copies of these only
-SUMMARY = ("score", "dev", "held_out", "median_ms", "p99_ms")  # per chain, for the degraded copies
+SUMMARY = ("score", "dev", "held_out", "median_ms", "p99_ms", "cpu_median_ms", "cpu_p99_ms")  # per chain, for the degraded copies
 
 
 def _rotate(gray: np.ndarray, degrees: float = 8.0) -> np.ndarray:
@@ -108,13 +108,14 @@ def _compare(chains: dict[str, QRDetector], photos: list, engines: tuple[str, ..
 
 
 def _score(detector: QRDetector, photos: list) -> dict[str, Any]:
-    times, missed, wrong, stages = [], [], [], {}
+    times, cpu, missed, wrong, stages = [], [], [], [], {}
     totals = {"dev": 0, "held_out": 0}
     scores = {"dev": 0, "held_out": 0}
     for name, image, want in photos:
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         found = detector.detect(image)
         times.append((time.perf_counter() - start) * 1000)
+        cpu.append((time.thread_time() - start_cpu) * 1000)
         totals[_split(name)] += 1
         hit = next((d for d in found if d.label == want), None)
         if hit is None:
@@ -126,16 +127,18 @@ def _score(detector: QRDetector, photos: list) -> dict[str, Any]:
         # decode both, one of them the expected text).
         if hit is None and found:
             wrong.append(name)
-    ordered = sorted(times)
-
-    def pct(q: float) -> float:
+    def pct(values: list[float], q: float) -> float:
+        ordered = sorted(values)
         return round(ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))], 3)
 
     return {
         "score": len(photos) - len(missed), "dev": f"{scores['dev']}/{totals['dev']}",
         "held_out": f"{scores['held_out']}/{totals['held_out']}",
-        "median_ms": round(statistics.median(times), 3), "p90_ms": pct(0.9), "p99_ms": pct(0.99),
-        "max_ms": round(ordered[-1], 3), "missed": missed, "other_text": wrong, "stages": stages,
+        "median_ms": round(statistics.median(times), 3), "p90_ms": pct(times, 0.9), "p99_ms": pct(times, 0.99),
+        "max_ms": round(max(times), 3),
+        # CPU time of the decoding thread: what a busy machine's wall clock inflates, it does not.
+        "cpu_median_ms": round(statistics.median(cpu), 3), "cpu_p99_ms": pct(cpu, 0.99),
+        "missed": missed, "other_text": wrong, "stages": stages,
     }
 
 
