@@ -224,3 +224,22 @@ def test_pick_and_auto_threshold_on_the_live_frame(served, core):
     assert all(lo <= v <= hi for lo, v, hi in zip(picked["min"], picked["value"], picked["max"]))
     auto = core.thresholds_auto(ME, [cx - r // 2, cy - r // 2, r, r])
     assert auto["inside"] >= 0.95 and auto["outside"] >= 0.95
+
+
+def test_a_line_detector_that_picks_its_colour_is_left_alone_by_the_tuner(tmp_path):
+    from rovi.control.tuning import Tuner
+    from rovi.vision.pool import DetectorPool
+
+    config = load_text("detectors:\n  color: {colors: [red]}\n  line: {pick: [160, 200]}\n", str(tmp_path / "r.yaml"))
+    pool = DetectorPool(config.detectors, 1)
+    tuner = Tuner(pool, tmp_path)
+    try:
+        line = pool.detectors[1]
+        tuner.set(tuner.file(), "red", [0, 160, 130], [255, 255, 255])
+        assert tuner.wait_applied(10)
+        assert pool.detectors[1] is line  # untouched: it takes its colour from the frame
+        assert pool.detectors[0].classifier.ranges[0].lo == (0, 160, 130)
+        assert tuner.users(tuner.file(), "red") == ["color"]
+    finally:
+        tuner.close()
+        pool.close()

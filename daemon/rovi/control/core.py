@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from rovi.config.fields import Context, build, is_invalid
-from rovi.control.tuning import Tuner, is_colour
+from rovi.control.tuning import Tuner, follows_file
 from rovi.errors import ControlError, LinkError
 from rovi.link.messages import ShutdownReason
 from rovi.motion.behaviour import Behaviour, Perception, Proposal
@@ -246,7 +246,7 @@ class ControlCore:
             if not followers:
                 raise ControlError("color: no configured behaviour follows a colour", "color")
             for d in self.daemon.pool.detectors:
-                if d.name == "color" and is_colour(d):
+                if d.name == "color" and follows_file(d):
                     self.tuner.file_of(d).get(color)  # refuses a colour the file lacks
                     if color not in d.params.colors:
                         self.tuner.select(d, list(d.params.colors) + [color])

@@ -139,7 +139,7 @@ class Tuner:
         self.generation = 0  # edits made
         self.applied = 0  # the generation the running detectors reflect
         for d in pool.detectors:
-            if isinstance(d, masks.ColorBased):
+            if follows_file(d):
                 name = d.params.thresholds
                 if name not in self._named:
                     # resolved once: after a save next to the config the name would find that copy
@@ -166,7 +166,7 @@ class Tuner:
 
     def users(self, f: ThresholdFile, color: str) -> list[str]:
         """Detectors that select ``color`` from ``f``."""
-        return [d.name for d in self.pool.detectors if is_colour(d) and self.file_of(d) is f and color in _selected(d)]
+        return [d.name for d in self.pool.detectors if follows_file(d) and self.file_of(d) is f and color in _selected(d)]
 
     # ------------------------------------------------------------------ edits
 
@@ -257,7 +257,7 @@ class Tuner:
                 target = self.generation
                 plans = []
                 for d in self.pool.detectors:
-                    if is_colour(d):
+                    if follows_file(d):
                         real = d.current if isinstance(d, _Placeholder) else d
                         params = d.params
                         f = self.file_of(real)
@@ -265,8 +265,13 @@ class Tuner:
             built = []
             for d, real, params, ranges in plans:
                 if isinstance(d, _Placeholder) or ranges != tuple(real.classifier.ranges):
-                    fresh = type(real)(params, ranges)
-                    fresh.prepare()  # the lookup table is built here, off the pipeline thread
+                    try:
+                        fresh = type(real)(params, ranges)
+                        fresh.prepare()  # the lookup table is built here, off the pipeline thread
+                    except Exception:  # the running detector stays; this worker must live on
+                        log.exception("control: rebuilding detector %s failed; it keeps its old thresholds",
+                                      real.name, extra={"ROVI_EVENT": "control_error"})
+                        continue
                     built.append((d, fresh))
             with self._lock:
                 if built:
@@ -347,6 +352,11 @@ class _Placeholder:
 def is_colour(detector) -> bool:
     """A detector whose colours come from a thresholds file (or one being rebuilt)."""
     return isinstance(detector, (masks.ColorBased, _Placeholder))
+
+
+def follows_file(detector) -> bool:
+    """Its colours are ranges of its thresholds file (a line detector with ``pick`` takes its own)."""
+    return is_colour(detector) and getattr(detector.params, "pick", None) is None
 
 
 def _selected_params(detector, params) -> list[str]:

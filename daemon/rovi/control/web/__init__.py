@@ -283,7 +283,10 @@ class WebConsole:
                 if now < next_t or (self.frames.seq() == sent_seq and (kind != "mask" or gen == sent_gen)):
                     await asyncio.sleep(max(POLL_S, next_t - now) if now < next_t else POLL_S)
                     continue
-                got = await self._encode(kind, color, file)
+                try:
+                    got = await self._encode(kind, color, file)
+                except ControlError:  # the colour was deleted or renamed under this mask stream
+                    break
                 if got is None:
                     await asyncio.sleep(period)
                     continue
