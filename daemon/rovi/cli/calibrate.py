@@ -44,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("dir", nargs="?", metavar="DIR",
                         help="folder of chessboard images (with --live: where to save the views taken)")
     parser.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 9x6")
-    parser.add_argument("--square-mm", type=_positive, required=True, metavar="MM", help="edge of one square")
+    parser.add_argument("--square-mm", type=_positive, required=True, metavar="MM", help="edge of one square, mm (> 0)")
     parser.add_argument("-o", "--output", required=True, metavar="FILE", help="camera_info YAML to write")
     parser.add_argument("--json", action="store_true", help="print one JSON object with every view")
     parser.add_argument("--max-blur-px", type=_positive, default=4.0, metavar="PX",
