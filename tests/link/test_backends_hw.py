@@ -166,8 +166,7 @@ def test_sonar_distance_is_read_over_i2c(backend, robot_on):
 
 def test_sonar_rgb_lands_in_the_sensor_registers(backend, robot_on):
     robot = robot_on(backend)
-    if "sonar_rgb" not in backend.state():
-        pytest.skip(f"{backend.kind} state has no sonar_rgb")
+    assert "sonar_rgb" in backend.state(), f"{backend.kind} state lost sonar_rgb"  # both report it: no skip
     seq = robot.sonar_rgb(1, (1, 2, 3), (4, 5, 6), (7, 8, 9, 10, 11, 12))
     assert robot.wait_acked(seq, 1) == m.Result.OK
     assert wait_until(lambda: backend.state()["sonar_rgb"] == {
@@ -222,8 +221,7 @@ def test_corruption_both_ways_every_command_runs_once_and_nothing_corrupted_runs
 
 def test_deadman_stops_the_motors_within_timeout_plus_one_pid_period(backend, robot_on):
     robot = robot_on(backend, link_timeout_ms=LINK_TIMEOUT_MS)
-    if not {"rx_last_ms", "motors_changed_ms"} <= backend.state().keys():
-        pytest.skip(f"{backend.kind} state has no rx_last_ms / motors_changed_ms")
+    assert {"rx_last_ms", "motors_changed_ms"} <= backend.state().keys(), f"{backend.kind} state lost its times"
     keep_driving(robot, [150, -150], 0.4)
     assert backend.state()["motors"][:2] == [150, -150]
     robot.session._running = False  # the host dies: no STOP, no more frames
@@ -274,8 +272,7 @@ def test_watchdog_fires_one_timeout_after_the_loop_stops(backend):
     t_hang = backend.command({"cmd": "hang"})["t_ms"]  # the backend's own time of the hang
     assert wait_until(lambda: backend.state()["resets"] == 1, 3)
     state = backend.state()
-    if "last_reset_ms" not in state:
-        pytest.skip(f"{backend.kind} state has no last_reset_ms")
+    assert "last_reset_ms" in state, f"{backend.kind} state lost last_reset_ms"
     # The last wdt_reset() came at most one loop iteration before the hang (simulated time;
     # the emulator's wall clock on a shared machine gets the deadman's 50 ms).
     slack = 5 if backend.kind == "simavr" else 50
