@@ -123,4 +123,7 @@ def test_prepare_builds_the_lookup_tables_before_the_first_frame():
     detector.prepare()
     assert detector.classifier._table is not None
     for name in ("corners", "traffic_light"):
-        build_detectors({name: {}})[0].prepare()  # nothing to build: a no-op
+        other = build_detectors({name: {}})[0]
+        before = dict(vars(other))
+        assert other.prepare() is None
+        assert vars(other) == before, f"{name}: prepare() has nothing to build and must change nothing"
