@@ -40,7 +40,8 @@ def _count(text: str) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("calibrate", help="camera intrinsics and distortion from chessboard images",
-                            description=__doc__.split("\n\n")[0])
+                            description="Camera intrinsics and distortion from chessboard views, "
+                            "written as ROS camera_info YAML (see docs/calibration.md).")
     parser.add_argument("dir", nargs="?", metavar="DIR",
                         help="folder of chessboard images (with --live: where to save the views taken)")
     parser.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 9x6")
