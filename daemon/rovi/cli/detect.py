@@ -26,7 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("detect", help="run vision detectors on image files")
     parser.add_argument("images", nargs="+", metavar="IMAGE", help="image files (PNG, JPEG, ...)")
     parser.add_argument("--detectors", metavar="LIST",
-                        help="comma-separated detector names (default: those in --config, else all)")
+                        help="comma-separated detector names, listed below (default: those in --config, else all)")
+    plain_help = parser.format_help
+    parser.format_help = lambda: plain_help() + _names_epilog()  # names only when asked: vision imports are slow
     parser.add_argument("--config", metavar="FILE", help="YAML file whose detectors: section sets the parameters")
     parser.add_argument("--json", action="store_true", help="one JSON object per image and line")
     parser.add_argument("--annotate", metavar="DIR", help="write each image with the detections drawn to DIR")
@@ -34,6 +36,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="the images are consecutive frames: keep tracks, votes and trails from one to the "
                              "next (default: each image on its own)")
     parser.set_defaults(func=run)
+
+
+def _names_epilog() -> str:
+    from rovi.vision.base import known_detectors
+
+    return f"\ndetectors: {', '.join(known_detectors())}\n"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -150,7 +158,9 @@ def detect_file(name: str, detectors: list, annotate: Path | None, written: set[
 
 
 def _annotation_path(folder: Path, name: str, written: set[str]) -> Path:
-    stem, n = Path(name).stem, 1
+    # x.png -> x.png, x.jpg -> x.jpg.png: the input is recognisable from the output's name
+    path = Path(name)
+    stem, n = (path.stem if path.suffix.lower() == ".png" else path.name), 1
     candidate = f"{stem}.png"
     while candidate in written:  # two inputs with one stem (a/x.jpg, b/x.png) keep both
         n += 1
