@@ -219,7 +219,7 @@ async function poll() {
     }
     const items = s.detections ? s.detections.items : [];
     $("detections").textContent = items.map((d) =>
-      `${d.detector} ${d.label} ${d.center ? d.center.map(Math.round).join(",") : ""}`).join("\n");
+      `${d.detector} ${d.kind || ""} ${d.label} ${d.center ? d.center.map(Math.round).join(",") : ""}`).join("\n");
     if (++polls % 2 === 0) drawPath(await (await fetch("/api/path")).json());
   } catch (e) {
     $("state").textContent = "no daemon";
