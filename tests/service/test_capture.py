@@ -178,3 +178,22 @@ def test_capture_thread_reports_loss_and_recovers(tmp_path):
     finally:
         thread.stop()
     assert events[:2] == ["camera_lost", "camera_back"]
+
+
+@pytest.mark.parametrize("device,why", [
+    ("{tmp}/absent", "no such device (is the camera plugged in?"),
+    ("0", "give the device path, e.g. /dev/video0"),
+])
+def test_camera_that_cannot_open_says_why(tmp_path, capfd, device, why):
+    cfg = CameraConfig(source="v4l2", device=device.replace("{tmp}", str(tmp_path)))
+    with pytest.raises(CaptureError) as caught:
+        V4l2Source(cfg).open()  # the real cv2.VideoCapture is never reached
+    assert why in str(caught.value)
+
+
+def test_driver_refusal_says_what_to_check_and_opencv_stays_quiet(tmp_path, capfd):
+    node = tmp_path / "video9"
+    node.write_bytes(b"")  # opens, but is no capture device: the real OpenCV refuses it
+    with pytest.raises(CaptureError, match="the driver refused it"):
+        V4l2Source(CameraConfig(source="v4l2", device=str(node))).open()
+    assert "WARN" not in capfd.readouterr().err

@@ -109,6 +109,22 @@ def fourcc_text(code: float) -> str:
     return "".join(chr((n >> (8 * i)) & 0xFF) for i in range(4)) if n else "?"
 
 
+def device_problem(device: str) -> str | None:
+    """Why ``device`` cannot be opened, in words a person can act on; None when it opens."""
+    if device.isdigit():
+        return f"give the device path, e.g. /dev/video{device} (better: /dev/v4l/by-id/...)"
+    try:
+        fd = os.open(device, os.O_RDWR | os.O_NONBLOCK)
+    except FileNotFoundError:
+        return "no such device (is the camera plugged in? ls /dev/v4l/by-id/)"
+    except PermissionError:
+        return "permission denied (add the user to the video group)"
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    os.close(fd)
+    return None
+
+
 class V4l2Source(FrameSource):
     """``capture_factory`` is cv2.VideoCapture; tests hand in an object with the same interface."""
 
@@ -125,10 +141,19 @@ class V4l2Source(FrameSource):
 
     def open(self) -> None:
         cfg = self.cfg
-        cap = self._factory(cfg.device, cv2.CAP_V4L2)
+        problem = device_problem(cfg.device)
+        if problem:
+            raise CaptureError(f"cannot open camera {cfg.device}: {problem}")
+        level = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)  # its "[ WARN:0@…]" says less than we do
+        try:
+            cap = self._factory(cfg.device, cv2.CAP_V4L2)
+        finally:
+            cv2.utils.logging.setLogLevel(level)
         if not cap.isOpened():
             cap.release()
-            raise CaptureError(f"cannot open camera {cfg.device}")
+            raise CaptureError(f"cannot open camera {cfg.device}: the driver refused it (in use by another "
+                               f"program? fuser {cfg.device}; or not a capture node: v4l2-ctl --list-devices)")
         cap.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter_fourcc(*cfg.fourcc))
         cap.set(cv2.CAP_PROP_FRAME_WIDTH, cfg.width)
         cap.set(cv2.CAP_PROP_FRAME_HEIGHT, cfg.height)
