@@ -13,7 +13,7 @@ SUBMAKE    := OBJDIR=../build/avr$(VARIANT) BAUD=$(BAUD)
 endif
 ELF        := build/rovi$(VARIANT).elf
 HEX        := build/rovi$(VARIANT).hex
-# Budget of issue 3: 32 KB of the Mega's 256 KB flash, 4 KB of its 8 KB RAM.
+# The firmware's size budget: 32 KB of the Mega's 256 KB flash, 4 KB of its 8 KB RAM.
 FLASH_MAX  := 32768
 RAM_MAX    := 4096
 SKETCH     := $(wildcard rovi/*.ino rovi/*.cpp rovi/*.h)

@@ -1,4 +1,4 @@
-// sonar_regs.h: the Hiwonder I2C ultrasonic sonar's register map (DESIGN.md), written once for
+// sonar_regs.h: the Hiwonder I2C ultrasonic sonar's register map, written once for
 // the firmware (sonar.cpp) and the simavr harness's sonar model; the daemon's own I2C path
 // (daemon/rovi/sonar/regs.py) is compared with this file by tests/sonar/test_regs.py.
 #pragma once

@@ -21,7 +21,7 @@ from pathlib import Path
 from rovi.errors import LinkError
 from rovi.link import messages as m
 
-# Debian packages the harness needs (DESIGN.md, toolchain facts).
+# Headers and tools the harness build needs (tools/install-deps.sh installs their Debian packages).
 HEADERS = (Path("/usr/include/simavr/sim_avr.h"), Path("/usr/include/simavr/parts/uart_pty.h"))
 TOOLS = ("avr-gcc", "make", "cc")
 # What a stock board has in its boot section (firmware/sim/mega.h names the same file).
