@@ -14,6 +14,7 @@
 #define REG_DISTANCE SONAR_REG_DISTANCE
 #define REG_RGB_MODE SONAR_REG_RGB_MODE
 #define RGB_REGS SONAR_RGB_REGS
+#define SONAR_PROBES 2  // at boot: a probe, and one more after a bus clear
 
 // STEP_WANT_READ: the pointer is written; the read starts as soon as the STOP is on the bus.
 enum Step : uint8_t { STEP_IDLE, STEP_SELECT, STEP_WANT_READ, STEP_READ, STEP_RGB };
@@ -47,9 +48,13 @@ static bool start_select() {
 bool sonar_begin() {
   i2c_begin(SONAR_I2C_CLOCK_HZ, SONAR_I2C_TIMEOUT_US);
   I2cResult r = I2C_TIMEOUT;
-  // Setup may wait: IDENTIFY has to say whether the sonar is there.
-  if (start_select()) {
-    while ((r = i2c_poll()) == I2C_BUSY) {
+  // Setup may wait: IDENTIFY has to say whether the sonar is there. A sensor that the reset
+  // which brought us here cut off mid-byte still holds SDA: the first probe times out, the bus
+  // clear after it frees the sensor, so a timeout is asked again once (a NACK is final).
+  for (uint8_t probe = 0; probe < SONAR_PROBES && r == I2C_TIMEOUT; probe++) {
+    if (start_select()) {
+      while ((r = i2c_poll()) == I2C_BUSY) {
+      }
     }
   }
   status = status_of(r);

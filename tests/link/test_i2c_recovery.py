@@ -71,3 +71,19 @@ def test_sda_held_until_released_times_out_every_poll_without_stalling_the_loop(
     sim.command({"cmd": "sonar", "hold_sda": False})
     assert wait_until(lambda: sonar_status(robot) == m.SonarStatus.OK, 1)
     assert sim.state()["resets"] == resets
+
+
+@pytest.mark.timeout(60)
+def test_a_sensor_left_holding_sda_by_a_reset_is_still_found_at_boot(sim, robot_on):
+    """The classic case: the MCU resets in the middle of a read, the sensor keeps SDA low for the rest of
+    its byte, and the boot probe must not conclude there is no sonar."""
+    robot = robot_on(sim, sonar_period_ms=20)
+    assert wait_until(lambda: sonar_status(robot) == m.SonarStatus.OK, 2)
+    resets = sim.state()["resets"]
+    sim.command({"cmd": "sonar", "hold_sda": True, "hold_clocks": 5})
+    sim.command({"cmd": "reset"})
+    assert wait_until(lambda: sim.state()["resets"] == resets + 1 and robot.state == "up"
+                      and robot.identify.reset_cause & m.ResetCause.EXTERNAL, 5)
+    assert robot.identify.sonar == 1
+    assert not sim.state()["sonar_hold_sda"]
+    assert wait_until(lambda: sonar_status(robot) == m.SonarStatus.OK, 1)
