@@ -42,3 +42,10 @@ def test_help_through_the_entry_point():
 @pytest.mark.parametrize("argv", [["nonsense"], ["link"], ["bench", "nothing"], ["run", "--no-such-flag"]])
 def test_usage_errors_exit_two(argv):
     assert subprocess.run(ROVI + argv, capture_output=True, timeout=60).returncode == 2
+
+
+@pytest.mark.parametrize("argv", [["sim", "--help"], ["link", "--help"]])
+def test_simavr_help_says_what_a_pip_install_needs(argv, capsys):
+    with pytest.raises(SystemExit):
+        main(argv)
+    assert "ROVI_SOURCE" in capsys.readouterr().out
