@@ -14,7 +14,8 @@ from rovi.config import load_text
 from rovi.config.schema import CameraConfig, RobotConfig
 from rovi.errors import ConfigError, VisionError
 from rovi.vision.apriltag import AprilTagDetector
-from rovi.vision.calibration import Calibration, calibrate, load_calibration, parse_board
+from rovi.vision.calibration import Calibration, load_calibration
+from rovi.vision.chessboard import Charuco, Chessboard, calibrate, parse_board
 from rovi.vision.scene_markers import Camera, Marker, facing_pose, render
 from rovi.vision.wavefront import load_obj
 from rovi.world.config import CameraMount, WorldConfig
@@ -39,28 +40,54 @@ def board_texture(px: int = 40) -> np.ndarray:
     return tex
 
 
-def render_board(rvec, tvec, lens: Calibration = TRUE, supersample: int = 2, px: int = 40) -> np.ndarray:
-    """The board (first inner corner at its origin) seen through ``lens``: pinhole warp, then distortion."""
+def render_plane(texture, origin_px, px, rvec, tvec, lens: Calibration = TRUE, supersample: int = 2) -> np.ndarray:
+    """A flat printed ``texture`` (``px`` pixels per square, the board's origin at texture pixel
+    ``origin_px``) seen through ``lens``: pinhole warp at 2x, distortion, area downscale."""
     big = lens.scaled(lens.width * supersample, lens.height * supersample)
-    m = SQUARE / px  # texture pixel -> metres; texture pixel centre (2 px - 0.5) is the first corner
-    to_board = np.array([[m, 0, -2 * SQUARE + m / 2], [0, m, -2 * SQUARE + m / 2], [0, 0, 1]])
+    m = SQUARE / px  # texture pixel centre u (integer) spans u - 0.5 .. u + 0.5
+    to_board = np.array([[m, 0, (0.5 - origin_px) * m], [0, m, (0.5 - origin_px) * m], [0, 0, 1]])
     rotation, _ = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))
     h = big.matrix @ np.column_stack([rotation[:, 0], rotation[:, 1], tvec]) @ to_board
-    ideal = cv2.warpPerspective(board_texture(px), h, (big.width, big.height), borderValue=128)
+    ideal = cv2.warpPerspective(texture, h, (big.width, big.height), borderValue=128)
     return cv2.resize(big.distort(ideal), (lens.width, lens.height), interpolation=cv2.INTER_AREA)
 
 
-def board_views(n: int = 10, seed: int = 1) -> list[tuple[str, np.ndarray]]:
+def render_board(rvec, tvec, px: int = 40) -> np.ndarray:
+    """The chessboard, its first inner corner at the origin (two squares in from the texture's edge)."""
+    return render_plane(board_texture(px), 2 * px, px, rvec, tvec)
+
+
+def _poses(n: int, seed: int, centre: np.ndarray, spread: tuple[float, float]):
     rng = np.random.default_rng(seed)
-    views = []
-    for i in range(n):
+    for _ in range(n):
         tilt = cv2.Rodrigues(np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-0.3, 0.3)]))[0]
-        rvec = cv2.Rodrigues(tilt)[0].ravel()
-        # Board centre near the optical axis, 0.45-0.6 m away: whole in view, reaching the corners.
-        centre = np.array([BOARD[0] - 1, BOARD[1] - 1, 0]) * SQUARE / 2
-        tvec = np.array([rng.uniform(-0.06, 0.06), rng.uniform(-0.04, 0.04), rng.uniform(0.45, 0.6)]) - tilt @ centre
+        tvec = np.array([rng.uniform(-spread[0], spread[0]), rng.uniform(-spread[1], spread[1]),
+                         rng.uniform(0.45, 0.6)]) - tilt @ centre
+        yield cv2.Rodrigues(tilt)[0].ravel(), tvec, rng
+
+
+def board_views(n: int = 10, seed: int = 1) -> list[tuple[str, np.ndarray]]:
+    # Board centre near the optical axis, 0.45-0.6 m away: whole in view, reaching the corners.
+    centre = np.array([BOARD[0] - 1, BOARD[1] - 1, 0]) * SQUARE / 2
+    views = []
+    for i, (rvec, tvec, rng) in enumerate(_poses(n, seed, centre, (0.06, 0.04))):
         image = render_board(rvec, tvec)
         views.append((f"view{i:02d}.png", np.clip(image + rng.normal(0, 2, image.shape), 0, 255).astype(np.uint8)))
+    return views
+
+
+CHARUCO = Charuco(9, 6, SQUARE, 0.018, "DICT_5X5_100")
+
+
+def charuco_views(n: int = 10, seed: int = 2) -> list[tuple[str, np.ndarray]]:
+    """A 9x6-square ChArUco board, some views running off the frame's edge (a chessboard there is lost)."""
+    px, margin = 40, 40
+    texture = CHARUCO._board.generateImage((9 * px + 2 * margin, 6 * px + 2 * margin), marginSize=margin)
+    centre = np.array([9, 6, 0]) * SQUARE / 2
+    views = []
+    for i, (rvec, tvec, rng) in enumerate(_poses(n, seed, centre, (0.16, 0.1))):
+        image = render_plane(texture, margin, px, rvec, tvec)
+        views.append((f"charuco{i:02d}.png", np.clip(image + rng.normal(0, 2, image.shape), 0, 255).astype(np.uint8)))
     return views
 
 
@@ -74,7 +101,7 @@ def views():
 
 @pytest.fixture(scope="module")
 def result(views):
-    return calibrate(views, BOARD, SQUARE * 1000)
+    return calibrate(views, Chessboard(*BOARD, SQUARE))
 
 
 @pytest.fixture(scope="module")
@@ -103,9 +130,21 @@ def test_blurred_and_boardless_views_are_rejected_with_a_reason(result):
     assert not views["blank.png"].found and views["blank.png"].reason == "board not found"
 
 
+def test_charuco_views_calibrate_too_even_when_cut_by_the_frame():
+    views = charuco_views()
+    result = calibrate(views, CHARUCO)
+    cal = result.calibration
+    assert cal.fx == pytest.approx(TRUE.fx, rel=0.01) and cal.fy == pytest.approx(TRUE.fy, rel=0.01)
+    assert abs(cal.cx - TRUE.cx) <= 2 and abs(cal.cy - TRUE.cy) <= 2 and result.rms_px < 0.3
+    partial = [v for v in result.views if v.used and v.corners < 40]
+    assert partial and all(v.sharpness_px is None for v in partial)  # sharpness needs the whole grid
+    with pytest.raises(ConfigError, match="smaller than --square-mm"):
+        Charuco(7, 5, SQUARE, SQUARE)
+
+
 def test_too_few_views_is_an_error(views):
     with pytest.raises(VisionError, match="needs at least 4"):
-        calibrate(views[:3], BOARD, 25)
+        calibrate(views[:3], Chessboard(*BOARD, SQUARE))
 
 
 def test_the_file_is_ros_camera_info_and_reads_back(result, cal_file):
@@ -237,6 +276,11 @@ def test_rovi_calibrate_cli(views, tmp_path, capsys):
     # Usage errors exit 2 with one line; too few usable views exit 1.
     assert main(["calibrate", str(folder), "--board", "9", "--square-mm", "25", "-o", str(out)]) == 2
     assert "--board: expected COLSxROWS" in capsys.readouterr().err
+    assert main(["calibrate", str(folder), "--board", "9x6", "--square-mm", "25", "-o", str(out), "--charuco"]) == 2
+    assert "--charuco: needs --marker-mm" in capsys.readouterr().err
+    assert main(["calibrate", str(folder), "--board", "9x6", "--square-mm", "25", "-o", str(out),
+                 "--charuco", "9x9_50", "--marker-mm", "18"]) == 2
+    assert "DICT_9X9_50: not an ArUco dictionary" in capsys.readouterr().err
     (tmp_path / "empty").mkdir()
     assert main(["calibrate", str(tmp_path / "empty"), "--board", "9x6", "--square-mm", "25", "-o", str(out)]) == 2
     few = tmp_path / "few"

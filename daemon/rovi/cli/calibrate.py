@@ -1,7 +1,8 @@
 """``rovi calibrate DIR --board 9x6 --square-mm 25 -o FILE``: camera intrinsics from chessboard views.
 
 Writes the ROS ``camera_info`` YAML that ``camera.calibration:`` and the AprilTag detector's
-``calibration:`` read. ``--live N`` takes the views from the configured camera instead
+``calibration:`` read. ``--charuco [DICT] --marker-mm MM`` takes a ChArUco board instead (``--board``
+then counts squares), which may be partly out of view. ``--live N`` takes the views from the configured camera instead
 (``--config``), keeping a frame when the board is found in a new place, and saves them to DIR
 when one is given. Prints the reprojection error per view and overall (``--json``: one object).
 Exit 2 on usage errors (bad board, no images), 1 when too few views are usable.
@@ -44,8 +45,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                             "written as ROS camera_info YAML (see docs/calibration.md).")
     parser.add_argument("dir", nargs="?", metavar="DIR",
                         help="folder of chessboard images (with --live: where to save the views taken)")
-    parser.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 9x6")
+    parser.add_argument("--board", required=True, metavar="COLSxROWS",
+                        help="chessboard: inner corners, e.g. 9x6; with --charuco: squares, e.g. 7x5")
     parser.add_argument("--square-mm", type=_positive, required=True, metavar="MM", help="edge of one square, mm (> 0)")
+    parser.add_argument("--charuco", metavar="DICT", nargs="?", const="DICT_5X5_100",
+                        help="a ChArUco board with markers of this ArUco dictionary (default DICT_5X5_100)")
+    parser.add_argument("--marker-mm", type=_positive, metavar="MM", help="with --charuco: edge of one marker")
     parser.add_argument("-o", "--output", required=True, metavar="FILE", help="camera_info YAML to write")
     parser.add_argument("--json", action="store_true", help="print one JSON object with every view")
     parser.add_argument("--max-blur-px", type=_positive, default=4.0, metavar="PX",
@@ -60,11 +65,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rovi.vision.calibration import calibrate, parse_board, read_images
+    from rovi.vision.chessboard import calibrate, read_images
 
-    board = parse_board(args.board)
+    target = _target(args)
     if args.live:
-        images = _live(args, board)
+        images = _live(args, target)
     elif args.dir is None:
         raise ConfigError("DIR: give a folder of chessboard images, or --live N")
     else:
@@ -72,9 +77,9 @@ def run(args: argparse.Namespace) -> int:
     output = Path(args.output)
     if not output.parent.is_dir():
         raise ConfigError(f"--output {args.output}: folder {output.parent} does not exist")
-    result = calibrate(images, board, args.square_mm, args.max_blur_px, args.k3, args.name)
+    result = calibrate(images, target, args.max_blur_px, args.k3, args.name)
     used = sum(v.used for v in result.views)
-    comment = (f"rovi calibrate: {used} of {len(result.views)} views of a {args.board} board, "
+    comment = (f"rovi calibrate: {used} of {len(result.views)} views of a {target.describe()}, "
                f"{args.square_mm:g} mm squares; RMS reprojection error {result.rms_px:.3f} px")
     try:
         output.write_text(result.calibration.to_yaml(comment), encoding="utf-8")
@@ -85,6 +90,20 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_table(result, output)
     return 0
+
+
+def _target(args: argparse.Namespace):
+    from rovi.vision.chessboard import Charuco, Chessboard, parse_board
+
+    if args.charuco is None:
+        if args.marker_mm is not None:
+            raise ConfigError("--marker-mm: only with --charuco")
+        return Chessboard(*parse_board(args.board), args.square_mm / 1000)
+    if args.marker_mm is None:
+        raise ConfigError("--charuco: needs --marker-mm (the edge of one marker)")
+    dictionary = args.charuco.upper()
+    dictionary = dictionary if dictionary.startswith("DICT_") else "DICT_" + dictionary
+    return Charuco(*parse_board(args.board, "squares"), args.square_mm / 1000, args.marker_mm / 1000, dictionary)
 
 
 def _print_table(result, output: Path) -> None:
@@ -98,7 +117,7 @@ def _print_table(result, output: Path) -> None:
           f"wrote {output}")
 
 
-def _live(args: argparse.Namespace, board: tuple[int, int]) -> list:
+def _live(args: argparse.Namespace, target) -> list:
     """Views from the configured camera: a frame counts when the board is found away from the last view."""
     import cv2
     import numpy as np
@@ -106,7 +125,6 @@ def _live(args: argparse.Namespace, board: tuple[int, int]) -> list:
     from rovi.capture import source_for
     from rovi.config import DEFAULT_PATH, load_config
     from rovi.errors import CaptureError, VisionError
-    from rovi.vision.calibration import find_board, sharpness
 
     save = Path(args.dir) if args.dir else None
     if save is not None:
@@ -123,11 +141,15 @@ def _live(args: argparse.Namespace, board: tuple[int, int]) -> list:
             if frame is None:
                 continue
             gray = frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-            corners = find_board(gray, board)
-            # A new view only when the board moved: twenty copies of one pose pin nothing down.
-            if corners is None or (last is not None and np.abs(corners - last).mean() < 0.05 * gray.shape[1]):
+            points = target.find(gray)
+            if points is None:
                 continue
-            if sharpness(gray, board, corners) > args.max_blur_px:
+            corners = points[1]
+            # A new view only when the board moved: twenty copies of one pose pin nothing down.
+            if last is not None and len(last) == len(corners) and np.abs(corners - last).mean() < 0.05 * gray.shape[1]:
+                continue
+            blur = target.sharpness(gray, corners)
+            if blur is not None and blur > args.max_blur_px:
                 continue  # moving while the shutter was open: wait for it to hold still
             last = corners
             name = f"view{len(views):02d}.png"

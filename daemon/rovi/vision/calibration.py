@@ -16,14 +16,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Literal
+from typing import Literal
 
 import cv2
 import numpy as np
 
 from rovi.config.fields import Context, opt
 from rovi.config.loader import KeyPath
-from rovi.errors import ConfigError, VisionError
+from rovi.errors import VisionError
 
 DIST_COUNTS = (0, 4, 5, 8, 12, 14)  # the lengths OpenCV's distortion vector may have
 
@@ -203,139 +203,3 @@ def load_calibration(path: str | Path) -> Calibration:
     return Calibration(info.image_width, info.image_height,
                        np.array(info.camera_matrix.data, dtype=np.float64).reshape(3, 3),
                        np.array(dist or [0.0] * 5, dtype=np.float64), info.camera_name, str(path))
-
-
-# ---------------------------------------------------------------------------- calibrating
-
-
-def parse_board(text: str) -> tuple[int, int]:
-    """``9x6`` -> (9, 6): inner corners across and down."""
-    try:
-        cols, rows = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise ConfigError(f"--board: expected COLSxROWS of inner corners (like 9x6), got {text!r}") from None
-    if cols < 3 or rows < 3 or cols == rows:
-        # A square board's corner order is ambiguous by 90 degrees, which breaks the view poses.
-        raise ConfigError(f"--board: {text}: needs at least 3x3 inner corners and unequal sides")
-    return cols, rows
-
-
-@dataclass(slots=True)
-class View:
-    """One image offered to the calibration and what became of it."""
-
-    name: str
-    found: bool = False
-    sharpness_px: float | None = None  # mean edge width across the board's edges; blur widens it
-    used: bool = False
-    reason: str = ""  # why it was not used
-    error_px: float | None = None  # RMS reprojection error of its corners, after calibration
-    corners: np.ndarray | None = field(default=None, repr=False)
-
-    def to_json(self) -> dict:
-        return {"name": self.name, "found": self.found, "used": self.used, "reason": self.reason,
-                "sharpness_px": None if self.sharpness_px is None else round(self.sharpness_px, 2),
-                "error_px": None if self.error_px is None else round(self.error_px, 4)}
-
-
-@dataclass(slots=True)
-class CalibrationResult:
-    calibration: Calibration
-    rms_px: float
-    views: list[View]
-
-    def to_json(self) -> dict:
-        c = self.calibration
-        return {"width": c.width, "height": c.height, "fx": round(c.fx, 3), "fy": round(c.fy, 3),
-                "cx": round(c.cx, 3), "cy": round(c.cy, 3), "dist": [round(float(v), 6) for v in c.dist],
-                "rms_px": round(self.rms_px, 4), "used": sum(v.used for v in self.views),
-                "views": [v.to_json() for v in self.views]}
-
-
-_SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
-MIN_VIEWS = 4
-
-
-def find_board(gray: np.ndarray, board: tuple[int, int]) -> np.ndarray | None:
-    """The board's inner corners to a fraction of a pixel (N x 1 x 2 float32), or None."""
-    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
-    ok, corners = cv2.findChessboardCorners(gray, board, flags=flags)
-    if not ok:
-        return None
-    # Half the smallest corner spacing, so the window never reaches the next corner.
-    grid = corners.reshape(board[1], board[0], 2)
-    spacing = min(np.linalg.norm(np.diff(grid, axis=1), axis=2).min(), np.linalg.norm(np.diff(grid, axis=0), axis=2).min())
-    win = int(max(2, min(11, spacing / 2 - 1)))
-    return cv2.cornerSubPix(gray, corners, (win, win), (-1, -1), _SUBPIX)
-
-
-def sharpness(gray: np.ndarray, board: tuple[int, int], corners: np.ndarray) -> float:
-    """Mean width, in pixels, of the board's black-white edges (about 2 when sharp; blur widens it)."""
-    return float(cv2.estimateChessboardSharpness(gray, board, corners)[0][0])
-
-
-def board_points(board: tuple[int, int], square_m: float) -> np.ndarray:
-    cols, rows = board
-    grid = np.zeros((rows * cols, 3), np.float32)
-    grid[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square_m
-    return grid
-
-
-def calibrate(images: Iterable[tuple[str, np.ndarray]], board: tuple[int, int], square_mm: float,
-              max_blur_px: float = 4.0, k3: bool = False, name: str = "camera") -> CalibrationResult:
-    """Calibrate from named images of one chessboard; VisionError when too few views are usable.
-
-    A view is rejected when the board is not found, or when its edges are wider than
-    ``max_blur_px`` (OpenCV's chessboard sharpness: motion or focus blur moves corners along
-    the blur, which no lens model explains). ``k3`` frees the third radial coefficient, which
-    few views cannot pin down (ROS's calibrator leaves it at zero too, by default).
-    """
-    views: list[View] = []
-    size: tuple[int, int] | None = None
-    for label, image in images:
-        view = View(label)
-        views.append(view)
-        gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        if size is None:
-            size = (gray.shape[1], gray.shape[0])
-        elif (gray.shape[1], gray.shape[0]) != size:
-            view.reason = f"size {gray.shape[1]}x{gray.shape[0]} differs from the first image's {size[0]}x{size[1]}"
-            continue
-        corners = find_board(gray, board)
-        if corners is None:
-            view.reason = "board not found"
-            continue
-        view.found, view.corners = True, corners
-        view.sharpness_px = sharpness(gray, board, corners)
-        if view.sharpness_px > max_blur_px:
-            view.reason = f"blurred (edges {view.sharpness_px:.1f} px wide > {max_blur_px})"
-            continue
-        view.used = True
-    used = [v for v in views if v.used]
-    if len(used) < MIN_VIEWS or size is None:
-        raise VisionError(f"{len(used)} usable views of the {board[0]}x{board[1]} board "
-                          f"(of {len(views)} images); calibration needs at least {MIN_VIEWS}")
-    obj = board_points(board, square_mm / 1000.0)
-    flags = 0 if k3 else cv2.CALIB_FIX_K3
-    rms, matrix, dist, _, _, _, _, per_view = cv2.calibrateCameraExtended(
-        [obj] * len(used), [v.corners for v in used], size, None, None, flags=flags)
-    for v, err in zip(used, per_view.ravel()):
-        v.error_px = float(err)
-    cal = Calibration(size[0], size[1], matrix, dist.ravel()[:5].astype(np.float64), name)
-    return CalibrationResult(cal, float(rms), views)
-
-
-def read_images(directory: str | Path) -> list[tuple[str, np.ndarray]]:
-    """Every image file in ``directory`` (sorted by name); ConfigError when there are none."""
-    folder = Path(directory)
-    if not folder.is_dir():
-        raise ConfigError(f"DIR: {directory}: not a directory")
-    images = []
-    for path in sorted(folder.iterdir()):
-        if path.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm"):
-            image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-            if image is not None:
-                images.append((path.name, image))
-    if not images:
-        raise ConfigError(f"DIR: {directory}: no readable images (.png, .jpg, ...)")
-    return images
