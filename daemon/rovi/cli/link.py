@@ -32,7 +32,8 @@ def _link_options(parser: argparse.ArgumentParser, default) -> None:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("link", help="talk to the MCU: info, ping, motors, stop, beep, rgb, servo, watch, demo",
                        description="PORT is a serial device (/dev/ttyACM0, /dev/rovi-mcu), a pyserial URL, "
-                       "'emulator' (the built-in emulator on a pty) or 'simavr' (the real firmware in simavr). "
+                       "'emulator' (the built-in emulator on a pty) or 'simavr' (the real firmware in simavr; from a pip "
+                       "install it needs ROVI_SOURCE set to a checkout, see rovi sim --help). "
                        "Every action prints JSON on stdout (docs/cli.md); errors go to stderr.")
     _link_options(p, None)
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)

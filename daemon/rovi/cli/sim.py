@@ -17,7 +17,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "paced to the wall clock, with motors/encoders, sonar, servos, buzzer and RGB simulated "
                        "around it, until SIGTERM/SIGINT or a quit command. Prints the pty path (with --json: a "
                        "JSON line with pty, pid, backend, baud), then answers JSON-lines commands on stdin: "
-                       "state, sonar, perturb, hang, reset, silent, faults, replug (with --bootloader), quit.")
+                       "state, sonar, perturb, hang, reset, silent, faults, replug (with --bootloader), quit. "
+                       "It builds the ELF and the harness from the repository's firmware/ (avr-gcc, the Arduino "
+                       "core, simavr: tools/install-deps.sh): from a checkout it finds them; from a pip install "
+                       "set ROVI_SOURCE to a checkout (docs/cli.md).")
     p.add_argument("--json", action="store_true", help="first stdout line is a JSON object with pty and pid")
     p.add_argument("--baud", type=int, default=None,
                    help="throttle the UART to this baud rate (wire-true timing) and run the firmware built "

@@ -57,7 +57,7 @@ def find_source() -> Path:
         if (root / "firmware" / "sim" / "Makefile").is_file() and (root / "firmware" / "Makefile").is_file():
             return root
     raise SimUnavailable("rovi sim needs the rovi source tree (firmware/ and firmware/sim/); "
-                         "run it from a checkout or set ROVI_SOURCE")
+                         "run it from a checkout, or set ROVI_SOURCE=/path/to/a/rovi/checkout (docs/cli.md)")
 
 
 def _variant(baud: int | None) -> str | None:
