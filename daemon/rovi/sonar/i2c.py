@@ -109,7 +109,7 @@ class I2cSonar:
                     if self._rgb is rgb:
                         self._rgb = None
             mm = self._read_distance(bus)
-        except Exception as exc:  # noqa: BLE001 - whatever the bus raises, the sonar is failed, not the daemon
+        except Exception as exc:  # whatever the bus raises, the sonar has failed, not the daemon
             return self._record(status_of(exc), 0, exc)
         status = m.SonarStatus.OUT_OF_RANGE if mm > regs.MAX_MM else m.SonarStatus.OK
         return self._record(status, mm)

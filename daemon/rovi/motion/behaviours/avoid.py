@@ -187,10 +187,12 @@ class Avoid(Behaviour):
         if p.sonar_mm is None:
             self.filter.clear()
             self.state = "blind"
+            light = self._lights["stopped"]
+            if not p.sonar_expected:  # nothing to avoid with: always a stop
+                return Proposal(self.name, self.priority, stop=True, sonar_rgb=light,
+                                reason=f"sonar: {p.sonar_fault or 'no reading'}: stopped")
             crawl = Proposal(self.name, self.priority, vx=self.forward_mps, reason="forward, blind")
-            return self.sonar_blind(p, crawl if p.sonar_expected else None, sonar_rgb=self._lights["stopped"]) \
-                if p.sonar_expected else Proposal(self.name, self.priority, stop=True, sonar_rgb=self._lights["stopped"],
-                                                  reason=f"sonar: {p.sonar_fault or 'no reading'}: stopped")
+            return self.sonar_blind(p, crawl, sonar_rgb=light)
         fresh = self.filter.add(p.sonar_mm, p.sonar_t)
         beam = self.filter.value()
         pose = p.pose
