@@ -8,7 +8,7 @@ from rovi.vision.color import ColorDetector
 
 
 def test_bench_figures_and_seed_equivalence():
-    figures = bench.run(argparse.Namespace(frames=3, seconds=None))
+    figures = bench.run(argparse.Namespace(frames=3, seconds=None, floor_images=4))
     for key in ("detectors", "seed_color_ms", "color_ms", "color_speedup", "seed_line_ms", "line_ms",
                 "line_speedup", "all_p99_ms"):
         assert key in figures, key
@@ -17,6 +17,7 @@ def test_bench_figures_and_seed_equivalence():
     assert figures["frames"] == 3 and figures["size"] == [640, 480]
     assert figures["color_same_results"] is True and figures["color_max_diff_px"] <= 0.5
     assert figures["line_error_deg"] < 1.0
+    assert figures["floor_colour"]["images"] == 4 and figures["floor_colour_hiwonder"]["thresholds"] == "hiwonder.yaml"
 
 
 def test_seed_pipelines_see_what_was_drawn():

@@ -7,6 +7,11 @@ row, as a daemon running only it would. OpenCV runs on one thread (``cv2.setNumT
 for the one-core figures. ``color_ms`` is the colour detector doing the seed's job (largest
 blob per colour, no vote); its default configuration's time is under ``detectors``.
 
+``floor_colour`` scores the colour detector (default parameters, all four colours) on 100 ball
+scenes on textured grey floors (``floors.py``: gradient, noise, JPEG q85, truth from the drawing):
+balls found with their centre within 3 px and false blobs per image, with the Hiwonder table
+beside it as the baseline (``floor_colour_hiwonder``).
+
 Results are checked too: the colour detector must find the seed's blobs (same colours,
 centres and radii within half a pixel), and both line pipelines are scored against the
 scene's true line position.
@@ -22,7 +27,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from rovi.vision import scene
+from rovi.vision import floors, scene
 from rovi.vision.base import DETECTOR_NAMES, REGISTRY, Detector
 from rovi.vision.color import ColorBlob, ColorDetector
 from rovi.vision.line import SEED_STRIPS, LineDetector
@@ -143,6 +148,7 @@ def _true_deflection(truth: list[scene.Truth]) -> float:
 def run(args: Any = None) -> dict[str, Any]:
     iterations = getattr(args, "frames", None) or 600
     budget = getattr(args, "seconds", None)
+    floor_images = getattr(args, "floor_images", None) or 100
     cv2.setNumThreads(1)
     scenes = frames(min(12, iterations))
     detectors = _detectors()
@@ -206,4 +212,7 @@ def run(args: Any = None) -> dict[str, Any]:
         "line_error_deg": round(float(np.mean(line_err)), 3),
         "all_p50_ms": _ms(totals, 50),
         "all_p99_ms": _ms(totals, 99),
+        "floor_colour": floors.score(floors.default_detector(), floor_images),
+        "floor_colour_hiwonder": floors.score(ColorDetector(ColorDetector.Params(
+            thresholds="hiwonder.yaml", colors=list(floors.COLORS))), floor_images),
     }

@@ -65,12 +65,16 @@ def floor_scene(rng: np.random.Generator, size: tuple[int, int] = SIZE, noise: f
         _ball(image, (x, y), r, paint)
         truths.append(BallTruth(name, (x, y), r))
     angle = rng.uniform(0, 2 * math.pi)
-    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
-    ramp = ((xs - w / 2) * math.cos(angle) + (ys - h / 2) * math.sin(angle)) / (w / 2)
-    gain = float(rng.uniform(0.85, 1.05)) + float(rng.uniform(0.1, 0.25)) * ramp  # about 0.6-1.3 across
+    slope = float(rng.uniform(0.1, 0.25))
+    xs = (np.arange(w, dtype=np.float32) - w / 2) * np.float32(math.cos(angle) * slope / (w / 2))
+    ys = (np.arange(h, dtype=np.float32) - h / 2) * np.float32(math.sin(angle) * slope / (w / 2))
+    gain = np.float32(rng.uniform(0.85, 1.05)) + ys[:, None] + xs[None, :]  # about 0.6-1.3 across
     image *= gain[:, :, None]
-    image += rng.normal(0.0, noise, image.shape).astype(np.float32)
-    frame = cv2.convertScaleAbs(np.maximum(image, 0))
+    grain = np.empty(image.shape, np.float32)
+    cv2.setRNGSeed(int(rng.integers(1 << 31)))  # OpenCV's generator is several times faster than numpy's
+    cv2.randn(grain, 0.0, float(noise))
+    image += grain
+    frame = cv2.convertScaleAbs(np.maximum(image, 0, out=image))
     ok, jpeg = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, quality])
     assert ok
     return cv2.imdecode(jpeg, cv2.IMREAD_COLOR), truths
@@ -93,16 +97,24 @@ def _ball(image: np.ndarray, center: tuple[float, float], r: float, paint: np.nd
     roi[:] = roi * (1 - alpha) + ball * alpha
 
 
-def score(detect, count: int = 100, seed: int = 12, tolerance: float = 3.0) -> dict[str, Any]:
-    """Figures of ``detect`` (frame -> detections with ``color`` and ``center``) on ``count``
-    floor scenes: the share of balls found within ``tolerance`` px, per colour and overall,
-    and blobs that match no ball per image."""
+def default_detector():
+    """The colour detector with its default parameters, looking for all four colours."""
+    from rovi.vision.color import ColorDetector
+
+    return ColorDetector(ColorDetector.Params(colors=list(COLORS)))
+
+
+def score(detector, count: int = 100, seed: int = 12, tolerance: float = 3.0) -> dict[str, Any]:
+    """Figures of ``detector`` (its detections carry ``color`` and ``center``) on ``count``
+    floor scenes, each a picture of its own: the share of balls found within ``tolerance`` px,
+    per colour and overall, and blobs that match no ball per image."""
     rng = np.random.default_rng(seed)
     found = {c: [0, 0] for c in COLORS}
     false = worst = 0
     for _ in range(count):
         frame, truths = floor_scene(rng)
-        blobs = [d for d in detect(frame) if getattr(d, "kind", "blob") == "blob" and getattr(d, "color", None)]
+        detector.reset()
+        blobs = [d for d in detector.detect(frame) if getattr(d, "kind", "blob") == "blob" and getattr(d, "color", None)]
         used: set[int] = set()
         for t in truths:
             found[t.color][1] += 1
@@ -118,6 +130,7 @@ def score(detect, count: int = 100, seed: int = 12, tolerance: float = 3.0) -> d
         false += len(blobs) - len(used)
     balls = sum(n for _, n in found.values())
     return {
+        "thresholds": getattr(detector.params, "thresholds", None),
         "images": count,
         "balls": balls,
         "found_within_px": tolerance,
