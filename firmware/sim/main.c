@@ -268,7 +268,10 @@ static void handle_command(const char *line) {
             g.avr->flash[g.hang_pc + 1] = 0xCF;
             g.hang_armed = true;
         }
-        fprintf(g.out, "{\"ok\": true, \"pc\": %u, \"t_ms\": %.3f}\n", g.hang_pc, cycles_ms(g.avr->cycle));
+        // interrupts: false means the hang is in an ISR (or a cli section): no Timer3 tick, no
+        // watchdog marker, so the firmware cannot know the next reset was the watchdog.
+        fprintf(g.out, "{\"ok\": true, \"pc\": %u, \"t_ms\": %.3f, \"interrupts\": %s}\n", g.hang_pc,
+                cycles_ms(g.avr->cycle), g.avr->sreg[S_I] ? "true" : "false");
     } else if (!strcmp(cmd, "reset")) {
         mega_external_reset(&g.mega);
         fprintf(g.out, "{\"ok\": true, \"t_ms\": %.3f}\n", cycles_ms(g.avr->cycle));

@@ -115,6 +115,7 @@ void mega_init(mega_t *b, avr_t *avr, link_t *link, bool auto_reset) {
     b->boot_start = start;
     b->app_end = app_end;
     b->auto_reset = auto_reset;
+    b->app_running = !bootloader;  // the ELF starts at 0 unless BOOTRST sends it to the bootloader
     b->watch = -1;
     b->rng = 0x2545F4914F6CDD1DULL;
     link->app_end = app_end;

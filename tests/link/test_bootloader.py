@@ -111,14 +111,15 @@ def test_watchdog_reset_comes_back_through_the_bootloader(mega, robots):
     robot.add_listener(lambda event, detail: events.append((event, detail)))
     resets = mega.state()["resets"]
     robot.set_motors([70, 70])
-    mega.command({"cmd": "hang"})
+    hang = mega.command({"cmd": "hang"})
     assert wait_until(lambda: mega.state()["resets"] == resets + 1, 3 * mega.stretch)
     # Back within the bootloader's programming-mode timeout plus a boot, whether or not the host's
     # last frames reached the bootloader (the session goes silent as soon as the MCU stops answering).
     assert wait_until(lambda: robot.state == "up", (BOOTLOADER_EXIT_S + HANDSHAKE_S) * mega.stretch)
     # The bootloader cleared MCUSR; the firmware's .noinit marker survived the reset (simavr keeps
-    # SRAM across resets, as the chip does), so the cause is still known.
-    assert robot.identify.reset_cause == m.ResetCause.WATCHDOG
+    # SRAM across resets, as the chip does), so the cause is still known: unless the hang caught
+    # the MCU inside an ISR, where no Timer3 tick could leave the marker, and then it says unknown.
+    assert robot.identify.reset_cause == (m.ResetCause.WATCHDOG if hang["interrupts"] else 0)
     assert mega.state()["motors"][:2] == [0, 0]
     assert robot.wait_acked(robot.set_motors([60, 60]), 1) == m.Result.OK
     assert wait_until(lambda: mega.state()["motors"][:2] == [60, 60], 1)

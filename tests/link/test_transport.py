@@ -68,3 +68,21 @@ def test_pty_open_clears_hupcl_and_detects_hangup():
 def test_unopenable_port_is_link_closed():
     with pytest.raises(LinkClosed, match="cannot open"):
         Transport("/dev/does-not-exist").open()
+
+
+def test_only_a_real_serial_device_counts_as_resetting_the_board_on_open(tmp_path):
+    master, slave = os.openpty()
+    try:
+        pty = os.ttyname(slave)
+        (tmp_path / "rovi-mcu").symlink_to(pty)  # the udev-style name of a pty (rovi sim --link)
+        assert not Transport(pty).resets_on_open
+        assert not Transport(str(tmp_path / "rovi-mcu")).resets_on_open
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert not Transport("socket://127.0.0.1:9").resets_on_open
+    assert not Transport("loop://").resets_on_open
+    # Not there yet (a USB adapter being plugged in): assume the real thing, stay silent at first.
+    assert Transport("/dev/ttyACM-not-plugged-in").resets_on_open
+    if os.path.exists("/dev/ttyS0"):
+        assert Transport("/dev/ttyS0").resets_on_open

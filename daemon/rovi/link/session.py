@@ -32,8 +32,10 @@ REOPEN_S = 0.5  # between attempts to reopen a vanished port
 WINDOW_WAIT_MAX_S = 10.0  # longer than MAX_RETRIES retransmits at RTO_MAX_MS
 BOOT_MODES = ("auto", "wait", "immediate")  # link.boot: when HELLO may go out after opening the port
 # On a port whose board has a bootloader: a frame retransmitted this often with nothing at all
-# heard since it was first sent means the MCU went away (most likely reset): stop talking at once.
-SILENT_RETRIES = 1
+# heard since it was first sent means the MCU went away (most likely reset): stop talking, since
+# each byte restarts the bootloader's 4.7 s programming-mode timeout. Two, not one: a single lost
+# frame on a link without telemetry must not cost a reboot-length silence.
+SILENT_RETRIES = 2
 
 
 @dataclass(slots=True)
