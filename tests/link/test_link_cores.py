@@ -57,6 +57,12 @@ def test_wait_mode_goes_quiet_after_an_unanswered_burst():
     # Then silence long enough for a bootloader in programming mode to give up, then a new burst.
     assert sent[HELLO_BURST] - burst[-1] >= BOOTLOADER_EXIT_S
     assert hs.silences == 1
+    # Still unanswered: the next silence is twice as long (a slower bootloader).
+    t = sent[-1]
+    later = run(hs, t + 0.01, t + 2 * BOOTLOADER_EXIT_S + 1.0)
+    # (the first HELLO of the second burst was the last of `sent`; two more follow, then silence)
+    assert later[1] - later[0] < 1 and later[2] - later[1] >= 2 * BOOTLOADER_EXIT_S - 0.02
+    assert hs.silences == 2
 
 
 def test_a_rebooting_mcu_gets_the_long_silence_first():

@@ -10,7 +10,8 @@ So after opening a port that resets the board (``wait_for_boot``) the host is si
 sketch announces itself (its boot IDENTIFY, or any valid frame: the bootloader sends none
 unasked) or a quiet period passes (the port did not reset the board: a reopen with HUPCL
 cleared). If a few HELLOs then go unanswered the host falls silent again, long enough for a
-bootloader it may have woken to time out and start the sketch. Without ``wait_for_boot``
+bootloader it may have woken to time out and start the sketch (each silence twice the last, up
+to BACKOFF_MAX_S, for slower bootloaders). Without ``wait_for_boot``
 (a pty, the emulator, a socket) HELLO goes out at once and every HELLO_RETRY_MS, as before.
 """
 
@@ -27,6 +28,9 @@ BOOT_QUIET_S = 2.5
 HELLO_BURST = 3
 # The stock bootloader leaves programming mode 4.7 s (simulated) after the last byte it got.
 BOOTLOADER_EXIT_S = 6.0
+# Each further silence doubles, up to this: bootloaders built without the LED option wait ~7 s,
+# and a slow simulator stretches the board's time.
+BACKOFF_MAX_S = 30.0
 
 SILENT, HELLO = "silent", "hello"
 NOTHING, SEND, TIMEOUT = "nothing", "send", "timeout"
@@ -38,6 +42,7 @@ class HelloTiming:
     retry_s: float = m.HELLO_RETRY_MS / 1000
     burst: int = HELLO_BURST
     backoff_s: float = BOOTLOADER_EXIT_S
+    backoff_max_s: float = BACKOFF_MAX_S
 
 
 class Handshake:
@@ -91,7 +96,8 @@ class Handshake:
             # Maybe a bootloader took our HELLOs for programming: let it time out.
             self.phase = SILENT
             self.silences += 1
-            self._quiet_until = now + self.timing.backoff_s
+            silence = min(self.timing.backoff_s * 2 ** (self.silences - 1), self.timing.backoff_max_s)
+            self._quiet_until = now + silence
             return NOTHING
         self._send(now)
         return SEND
