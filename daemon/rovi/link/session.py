@@ -20,9 +20,9 @@ from dataclasses import dataclass, field
 from rovi.errors import LinkClosed, LinkError, LinkTimeout, SchemaMismatch
 from rovi.link import messages as m
 from rovi.link.framing import OVERHEAD, DecoderStats, Frame, FrameDecoder, encode_frame
-from rovi.link.handshake import SEND, TIMEOUT, Handshake, HelloTiming
+from rovi.link.handshake import SEND, SILENT, TIMEOUT, Handshake, HelloTiming
 from rovi.link.transport import Transport
-from rovi.link.window import FAILED, RETRANSMIT, SendWindow, seq_before  # noqa: F401 (seq_before: API)
+from rovi.link.window import FAILED, RETRANSMIT, SendWindow
 
 log = logging.getLogger("rovi.link")
 
@@ -367,7 +367,7 @@ class Session:
             self._on_identify(frame, msg)
             return
         with self._lock:
-            if self.state == CONNECTING and self._hello.phase == "silent" and self._hello.heard(now):
+            if self.state == CONNECTING and self._hello.phase == SILENT and self._hello.heard(now):
                 self._send_hello()  # the sketch is running (a bootloader says nothing unasked)
             if self.state != UP:
                 return
