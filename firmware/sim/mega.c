@@ -235,6 +235,7 @@ void mega_state_json(const mega_t *b, jbuf_t *j) {
               "\"rx_in_boot_total\": %llu}",
               b->bootloader ? "true" : "false", b->boot_start, b->auto_reset ? "true" : "false", b->link->path,
               b->unplugged ? "true" : "false", b->dtr ? "true" : "false", b->host_opens, b->dtr_resets, b->power_ons,
-              b->avr->pc, !b->app_running ? "true" : "false", b->app_running ? cycles_ms(b->app_start_cycle) : -1.0, boot_ms,
+              b->avr->pc, !b->app_running ? "true" : "false",
+              b->app_running ? cycles_ms(b->app_start_cycle) : -1.0, boot_ms,
               (unsigned long long)(b->link->rx_in_boot - b->boot_rx_mark), (unsigned long long)b->link->rx_in_boot);
 }

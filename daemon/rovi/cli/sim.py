@@ -33,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--bootloader", action="store_true",
                    help="a whole Mega 2560: the stk500v2 bootloader (arduino-core-avr) in the boot section with "
                    "the board's fuses, so every reset runs it first, and the auto-reset circuit: opening the pty "
-                   "resets the board (DTR), unless the last close left HUPCL cleared; adds the replug command")
+                   "resets the board (DTR), unless the last close left HUPCL cleared (replug works either way)")
     p.add_argument("--rebuild", action="store_true", help="run make for the ELF and harness even if they exist")
     p.set_defaults(func=run)
 
