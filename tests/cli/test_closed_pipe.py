@@ -36,14 +36,11 @@ def _run_into_closed_pipe(argv, timeout=30):
     return proc.returncode, err
 
 
+# One command per way of printing: the main thread's loop (detect; qr read, bench, world, check and
+# link info print the same way, through rovi.cli.main's handler) and the daemon's report behaviour.
+# The link I/O thread's case is test_head_of_link_watch_returns_at_once.
 @pytest.mark.parametrize("argv", [
-    ["link", "--port", "emulator", "watch"],       # printed from the link's I/O thread: it hung
-    ["link", "--port", "emulator", "info"],
-    ["detect", "--detectors", "qr", "--json", "{image}"],
-    ["detect", "--detectors", "qr", "{image}"],
-    ["qr", "read", "{image}"],
-    ["world", "list", "--json"],
-    ["check", "-c", "examples/demo.yaml"],
+    ["detect", "--detectors", "qr", "--json", "{image}", "{image}"],
     ["run", "--demo", "--duration", "60", "--print"],  # the report failed on every frame, for the minute
 ], ids=lambda a: " ".join(a).replace("{image}", "IMG"))
 def test_closed_pipe_is_a_quiet_exit(argv, image):

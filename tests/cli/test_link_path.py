@@ -24,22 +24,38 @@ def _emulate_argv(link):
     return ROVI + ["emulate", "--json", "--link", str(link)]
 
 
+def _refused(argv_for, link, capfd):
+    """returncode and stderr: the emulator refuses in-process, before it starts; the harness is its own program."""
+    if argv_for is _emulate_argv:
+        from concurrent.futures import ThreadPoolExecutor
+
+        from rovi.cli import main
+
+        # In a worker thread: were the refusal gone, the emulator would start and could not install its
+        # signal handlers there (ValueError), so a regression fails here instead of hanging the test.
+        with ThreadPoolExecutor(1) as pool:
+            code = pool.submit(main, ["emulate", "--json", "--link", str(link)]).result(timeout=20)
+        return code, capfd.readouterr().err
+    result = subprocess.run(argv_for(link), capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL)
+    return result.returncode, result.stderr
+
+
 @pytest.mark.parametrize("argv_for", [_emulate_argv, _harness_argv], ids=["emulate", "simavr"])
-def test_regular_file_at_link_path_is_refused_and_kept(tmp_path, argv_for):
+def test_regular_file_at_link_path_is_refused_and_kept(tmp_path, argv_for, capfd):
     victim = tmp_path / "precious.txt"
     victim.write_text("keep me")
-    result = subprocess.run(argv_for(victim), capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL)
-    assert result.returncode == 2, result.stderr
+    code, err = _refused(argv_for, victim, capfd)
+    assert code == 2, err
     assert victim.read_text() == "keep me" and not victim.is_symlink()
-    assert len(result.stderr.strip().splitlines()) == 1 and "not replacing" in result.stderr
+    assert len(err.strip().splitlines()) == 1 and "not replacing" in err
 
 
 @pytest.mark.parametrize("argv_for", [_emulate_argv, _harness_argv], ids=["emulate", "simavr"])
-def test_someone_elses_symlink_is_refused_and_kept(tmp_path, argv_for):
+def test_someone_elses_symlink_is_refused_and_kept(tmp_path, argv_for, capfd):
     link = tmp_path / "port"
     link.symlink_to(tmp_path / "elsewhere")
-    result = subprocess.run(argv_for(link), capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL)
-    assert result.returncode == 2, result.stderr
+    code, err = _refused(argv_for, link, capfd)
+    assert code == 2, err
     assert os.readlink(link) == str(tmp_path / "elsewhere")
 
 
@@ -61,8 +77,7 @@ def test_stale_pty_symlink_is_replaced_and_removed_on_exit(tmp_path, argv_for):
     assert not os.path.lexists(link)
 
 
-def test_link_in_missing_folder_is_one_line_exit_two(tmp_path):
-    result = subprocess.run(_emulate_argv(tmp_path / "no" / "x"), capture_output=True, text=True, timeout=30,
-                            stdin=subprocess.DEVNULL)
-    assert result.returncode == 2
-    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
+def test_link_in_missing_folder_is_one_line_exit_two(tmp_path, capfd):
+    code, err = _refused(_emulate_argv, tmp_path / "no" / "x", capfd)
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and "does not exist" in err
