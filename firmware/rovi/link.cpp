@@ -3,7 +3,8 @@
 // Choices where PROTOCOL.md is silent (the firmware is the reference for the emulator):
 // * Before the first HELLO there is no sequence: STOP is executed and every other command
 //   (PING too) is refused with ACK NO_SESSION, none of them moving `expected` (0).
-// * STOP accepts any latch value; non-zero latches (safety first, it is never refused).
+// * STOP accepts any latch value; non-zero latches (safety first, it is never refused). Out of
+//   sequence or before HELLO its OK is always sent as an ACK (no later seq covers it).
 // * SET_MOTORS: channels not in the list are set to 0 (a setpoint is the whole state).
 // * RESET_ENCODERS ignores mask bits beyond the board's encoders (it moves nothing).
 // * A refused command (SHUTDOWN, RANGE, UNSUPPORTED) counts in `dropped`, as does a frame ahead
@@ -250,8 +251,14 @@ void on_frame(uint32_t now) {
     m.decode(p, len);
     all_stop();
     if (m.latch) st.shutdown = ShutdownReason::HOST_ESTOP;
-    if (st.session && seq == st.expected) st.expected++;
-    ack(seq, Result::OK);
+    // Only an in-sequence STOP is covered by a later frame's cumulative seq; one out of sequence
+    // (or before HELLO) held back as a pending OK would never be acked when telemetry took its place.
+    if (st.session && seq == st.expected) {
+      st.expected++;
+      ack(seq, Result::OK);
+    } else {
+      send_ack(seq, Result::OK);
+    }
     return;
   }
   if (!st.session) {

@@ -160,19 +160,21 @@ class FirmwareCore:
             self._send_error(now, m.ErrorCode.UNKNOWN_MESSAGE, self._decoder.last_rejected_id)
         if st.bad_length != bad_length:
             self._send_error(now, m.ErrorCode.BAD_LENGTH, self._decoder.last_rejected_id)
-        acks: list[m.Ack] = []
+        acks: list[tuple[m.Ack, bool]] = []  # (ack, may ride on a telemetry frame's cumulative seq)
         for frame in frames:
             self.fw.last_valid_rx, self.fw.deadman_armed = now, True
+            expected = self.fw.expected
             result = self._dispatch(frame, now)
             if result is not None:
-                acks.append(m.Ack(cmd_seq=frame.seq, result=result))
+                covered = result == m.Result.OK and self.fw.expected == ((frame.seq + 1) & 0xFF) != expected
+                acks.append((m.Ack(cmd_seq=frame.seq, result=result), covered))
         self._deadman(now)
         self._check_sonar(now)
         self._advance_physics(now)
         telemetry = self._telemetry(now)
-        for ack in acks:
-            # OK acks ride on a telemetry frame's seq when one goes out in this iteration.
-            if ack.result != m.Result.OK or not telemetry:
+        for ack, covered in acks:
+            # OK acks of in-sequence commands ride on a telemetry frame's seq when one goes out now.
+            if not covered or not telemetry:
                 self._send(now, ack)
         for msg in telemetry:
             self._send(now, msg)

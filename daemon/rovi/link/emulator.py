@@ -18,6 +18,7 @@ import select
 import threading
 import time
 import tty
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from rovi.link import messages as m
@@ -46,11 +47,12 @@ class Emulator:
 
     def __init__(self, motors: int = 4, servos: int = 8, rgb: int = 1, sonar: bool = True,
                  faults: Faults | None = None, seed: int | None = None, link_path: str | None = None,
-                 schema_hash: int = m.SCHEMA_HASH):
+                 schema_hash: int = m.SCHEMA_HASH, clock: Callable[[], float] = time.monotonic):
         self.motors = motors
+        self._clock = clock  # the core's time; a test may run it on another board's clock
         self.faults = faults or Faults()
         self.link_path = link_path
-        self.core = FirmwareCore(time.monotonic(), motors=motors, servos=servos, rgb=rgb, sonar=sonar,
+        self.core = FirmwareCore(clock(), motors=motors, servos=servos, rgb=rgb, sonar=sonar,
                                  schema_hash=schema_hash)
         self._rng = random.Random(seed)
         self._lock = threading.RLock()
@@ -75,7 +77,7 @@ class Emulator:
             if os.path.lexists(self.link_path):
                 os.unlink(self.link_path)
             os.symlink(self.pty, self.link_path)
-        now = time.monotonic()
+        now = self._clock()
         with self._lock:
             self._queue(now, self.core.boot(now, m.ResetCause.POWER_ON, counted=False))
         self._running = True
@@ -98,13 +100,13 @@ class Emulator:
             os.unlink(self.link_path)
 
     def now_ms(self) -> int:
-        return self.core.now_ms(time.monotonic())
+        return self.core.now_ms(self._clock())
 
     # ------------------------------------------------------------------ outside controls
 
     def simulate_reset(self, cause: int = m.ResetCause.EXTERNAL) -> None:
         """As if the board rebooted: state lost, boot IDENTIFY sent with this reset cause."""
-        now = time.monotonic()
+        now = self._clock()
         with self._lock:
             self._queue(now, self.core.boot(now, cause))
 
@@ -112,7 +114,7 @@ class Emulator:
         """A hung loop: nothing runs until the watchdog resets the board (as the AVR's would).
 
         Returns the emulator time (ms) of the hang, as the simavr harness's reply does."""
-        now = time.monotonic()
+        now = self._clock()
         with self._lock:
             self.core.hang(now)
             return self._ms(now)
@@ -236,7 +238,7 @@ class Emulator:
                     data = os.read(self._master, 4096)
                 except OSError:
                     data = b""  # no host has the pty open yet (EIO): keep running
-            now = time.monotonic()
+            now = self._clock()
             with self._lock:
                 wires = self.core.step(now, mangle(data, self.faults.drop_in, self.faults.corrupt_in, self._rng))
                 self._queue(now, wires)
