@@ -1,5 +1,6 @@
 """Closed loop, in-process daemon on the emulator: the robot drives (goto) with sonar_stop watching, the
-sonar goes bad mid-run, and the motors stop (or slow, by config) with the reason in the decision and in
+sonar goes bad mid-run (stuck, NAKing, or a bus call that never returns, so the reading ages out), and
+the motors stop (or slow, by config) with the reason in the decision and in
 STATUS=; it drives on once the sonar is back. Once with the MCU's sonar, once with the host's I2C sonar
 on a fake smbus2 bus."""
 
@@ -90,7 +91,7 @@ def test_a_stuck_mcu_sonar_stops_the_robot_and_says_why_then_it_drives_on(serve)
 
 
 @pytest.mark.timeout(60)
-def test_a_host_i2c_sonar_that_naks_slows_the_robot_by_config_and_its_readings_stop_it(serve, monkeypatch):
+def test_a_host_i2c_sonar_that_naks_or_hangs_slows_the_robot_by_config_and_its_readings_stop_it(serve, monkeypatch):
     device = FakeSonar(mm=1500)
     monkeypatch.setattr(i2c_sonar, "SMBus", lambda n: FakeSMBus(n, device=device))
     daemon = serve("sonar: {source: i2c, on_stale: slow, slow_fraction: 0.2, i2c: {bus: 1, period_ms: 20}}\n")
@@ -104,6 +105,12 @@ def test_a_host_i2c_sonar_that_naks_slows_the_robot_by_config_and_its_readings_s
     assert daemon.pipeline.decision.source == "goto"
     assert "sonar no sonar answered on I2C (slow)" in daemon.status_text()
     device.mode = "ok"
+    assert wait_until(lambda: min(motors(daemon)) > 80, 3), motors(daemon)
+    device.mode = "hang"  # the bus call never returns: nothing new arrives, the last reading ages out
+    assert wait_until(lambda: limit_reason(daemon).startswith("sonar: no new reading for "), 2), limit_reason(daemon)
+    assert wait_until(lambda: 0 < max(motors(daemon)) <= 35, 1), motors(daemon)
+    device.mode = "ok"
+    device.release.set()
     assert wait_until(lambda: min(motors(daemon)) > 80, 3), motors(daemon)
     device.mm = 150  # the host's sonar drives the behaviours like the MCU's does
     assert wait_until(lambda: motors(daemon) == [0, 0], 2), motors(daemon)
