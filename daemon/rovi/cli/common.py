@@ -60,6 +60,7 @@ def on_closed_pipe() -> int:
     try:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
     except (OSError, ValueError):
         pass
     return 1
@@ -67,8 +68,10 @@ def on_closed_pipe() -> int:
 
 def end_main_on_closed_pipe() -> None:
     """A thread that dies printing to a closed pipe ends the command, instead of leaving the main
-    thread waiting for output that will never come."""
+    thread waiting for output that will never come. Installed once per process."""
     previous = threading.excepthook
+    if getattr(previous, "rovi_closed_pipe", False):
+        return
 
     def hook(args: threading.ExceptHookArgs) -> None:
         if issubclass(args.exc_type, BrokenPipeError):
@@ -79,6 +82,7 @@ def end_main_on_closed_pipe() -> None:
             return
         previous(args)
 
+    hook.rovi_closed_pipe = True  # type: ignore[attr-defined]
     threading.excepthook = hook
 
 
