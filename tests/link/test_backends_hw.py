@@ -289,7 +289,8 @@ def test_stuck_sonar_bus_times_out_without_stalling_the_loop(backend, robot_on):
     assert wait_until(lambda: robot.status is not None, 1.5)
     uptime = robot.status.msg.uptime_ms
     assert wait_until(lambda: robot.status.msg.uptime_ms > uptime, 1.5)
-    # One stuck transfer costs the 2 ms Wire timeout, under the firmware's LOOP_OVERRUN_US.
+    # The sonar's 5 ms I2C timeout (SONAR_I2C_TIMEOUT_US) spans loop iterations: a stuck bus keeps
+    # every iteration under LOOP_OVERRUN_US (5000 us, firmware/rovi/config.h).
     assert robot.status.msg.loop_max_us < 5000
     backend.command({"cmd": "sonar", "stuck": False})
     assert wait_until(lambda: robot.sonar.msg.status == m.SonarStatus.OK, 1)
