@@ -471,6 +471,16 @@ static void test_stop() {
   s.latch = 1;
   r = cmd(s, 0);
   CHECK(ack_of(r).result == Result::OK && link_state().shutdown == ShutdownReason::HOST_ESTOP);
+
+  // Found by tests/link/test_conformance.py: held back like an in-sequence OK, the ack of a STOP
+  // out of sequence was lost when telemetry went out in the same iteration.
+  current = "STOP out of sequence acked with telemetry due";
+  session(1);
+  hal.now_ms += 1;
+  s.latch = 0;
+  r = cmd(s, 40);
+  CHECK(find(r, MsgId::ENCODERS) != nullptr);
+  CHECK(ack_of(r).result == Result::OK && ack_of(r).cmd_seq == 40);
 }
 
 static void test_limits() {

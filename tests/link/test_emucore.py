@@ -163,3 +163,13 @@ def test_reset_encoders_and_reboot_zero_the_count_but_not_the_wheel():
     h.run(0.1)
     h.core.boot(h.now, m.ResetCause.EXTERNAL)
     assert h.core.wheels[0].count == 0 and h.core.wheels[0].pwm == 0
+
+
+def test_stop_out_of_sequence_is_acked_even_when_telemetry_goes_out_with_it():
+    """Only an in-sequence OK may ride on a telemetry frame's cumulative seq (found by the conformance test)."""
+    h = Host()
+    h.hello(encoder_period_ms=1)  # telemetry in every step
+    frames = h.send(m.Stop(latch=0), seq=h.seq + 100)
+    assert [(f.msg.cmd_seq, f.msg.result) for f in frames if isinstance(f.msg, m.Ack)] == [(h.seq + 100, m.Result.OK)]
+    frames = h.send(m.Stop(latch=0))  # in sequence: covered by the ENCODERS frame's seq instead
+    assert not [f for f in frames if isinstance(f.msg, m.Ack)] and frames[-1].seq == h.seq
