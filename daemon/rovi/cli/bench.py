@@ -17,6 +17,7 @@ TARGETS = {
     "pipeline": ("rovi.service.bench", ("frames", "seconds")),
     "world": ("rovi.world.bench", ("frames",)),
     "qr": ("rovi.vision.qr_bench", ()),
+    "pid": ("rovi.link.pid_bench", ()),
 }
 MIN_FRAMES = {"pipeline": 1000}  # fewer frames than this give no stable percentile
 
