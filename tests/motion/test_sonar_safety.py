@@ -42,7 +42,9 @@ def test_a_faulted_status_is_no_reading_and_says_which_fault():
     absent = SonarWatch(0.5).view(reading(100, 10.0, mm=0, status=m.SonarStatus.ABSENT), True, 10.0)
     assert "no sonar answered" in absent.fault
     far = SonarWatch(0.5).view(reading(100, 10.0, mm=6000, status=m.SonarStatus.OUT_OF_RANGE), True, 10.0)
-    assert far.mm is None and "outside" in far.fault
+    assert far.mm == 6000 and far.fault == ""  # nothing in range is a reading: the way ahead is clear
+    far = SonarWatch(0.5).view(reading(100, 10.0, mm=0, status=m.SonarStatus.OUT_OF_RANGE), True, 10.0)
+    assert far.mm > m.SONAR_MAX_MM
 
 
 def test_silence_ages_a_reading_out():

@@ -109,7 +109,7 @@ def test_garbage_distances_are_out_of_range_as_on_the_mcu(value, status):
     dev.mode, dev.garbage = "garbage", value
     t = sonar_on(dev).poll()
     assert t.msg.status == status and t.msg.mm == value
-    assert (SonarWatch(0.5).view(t, True, t.t).mm is None) == (status != m.SonarStatus.OK)
+    assert SonarWatch(0.5).view(t, True, t.t).mm == value  # far is a reading (clear ahead), not a fault
 
 
 def test_a_bus_that_cannot_be_opened_is_absent_and_tried_again_later():
