@@ -1,6 +1,6 @@
 """The daemon in this process on the built-in emulator and the synthetic camera, with its control core.
 
-One daemon per module (starting one costs a second or two); ``core`` puts the control state back
+One daemon for the session (starting one costs seconds on a loaded machine); ``core`` puts the control state back
 (running, no e-stop, every behaviour on with its config parameters, no leases) before each test.
 """
 
@@ -51,9 +51,10 @@ def stop_daemon(daemon, thread):
     assert not thread.is_alive(), "the daemon did not stop within 10 s"
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def served(tmp_path_factory):
-    daemon, thread = start_daemon(tmp_path_factory.mktemp("control"))
+    """One daemon for the core and web console tests (its console idles while nobody watches)."""
+    daemon, thread = start_daemon(tmp_path_factory.mktemp("control"), "web: {enabled: true, port: 0, stream_fps: 15}\n")
     assert wait_until(lambda: daemon.pipeline.latest is not None, 10)
     yield daemon
     stop_daemon(daemon, thread)

@@ -81,7 +81,7 @@ def test_target_colour_adds_it_to_the_detector_and_the_followers_follow_it(serve
     assert wait_until(lambda: turning(served), 5)
     out = core.target(ME, "blue")
     assert out["behaviours"] == ["color_track"]
-    assert served.control.core.tuner.wait_applied(5)
+    assert served.control.core.tuner.wait_applied(20)
     assert "blue" in next(d for d in served.pool.detectors if d.name == "color").params.colors
     assert wait_until(lambda: not turning(served), 3)  # no blue ball: nothing to follow
     core.target(ME, "red")
@@ -160,7 +160,7 @@ def test_a_threshold_change_reaches_the_detector_on_the_next_frame_without_dropp
     seqs = []
     try:
         start = served.pipeline.latest.seq
-        core.thresholds_set(ME, "red", [0, 250, 250], [255, 255, 255], wait=True)  # matches nothing
+        assert core.thresholds_set(ME, "red", [0, 250, 250], [255, 255, 255], wait=True)["applied"]  # matches nothing
         applied_at = served.pipeline.latest.seq
         assert applied_at > start, "no frame went through the pipeline while the lookup table was rebuilt"
         assert wait_until(lambda: served.pipeline.latest.seq > applied_at + 1, 3)

@@ -18,20 +18,15 @@ from rovi.control.web import WebConsole
 from rovi.link.control import wait_until
 from rovi.vision import thresholds
 
-from tests.control.conftest import ME, start_daemon, stop_daemon, turning
+from tests.control.conftest import ME, turning
 
 CHROMIUM = "/usr/bin/chromium"
 BALL = (256, 120, 30)  # x, y, radius in image pixels (320x240)
 
 
 @pytest.fixture(scope="module")
-def console(tmp_path_factory):
-    daemon, thread = start_daemon(tmp_path_factory.mktemp("web"), "web: {enabled: true, port: 0, stream_fps: 15}\n")
-    try:
-        assert wait_until(lambda: daemon.pipeline.latest is not None, 10)
-        yield daemon, daemon.control.web.url
-    finally:
-        stop_daemon(daemon, thread)
+def console(served):
+    return served, served.control.web.url
 
 
 @pytest.fixture(scope="module")
@@ -59,10 +54,8 @@ def opened(browser, console):
 
 
 @pytest.fixture
-def page(opened, console):
-    core = console[0].control.core
-    core.resume(ME)
-    core.run(ME, True)
+def page(opened, core):
+    """The page, with the control state put back by ``core`` (running, every behaviour on)."""
     opened.wait_for_function("document.getElementById('state').textContent === 'running'", timeout=10000)
     return opened
 
@@ -101,7 +94,7 @@ def test_the_page_loads_and_the_stream_shows_frames(console, page):
     assert wait_until(lambda: json.loads(get(url + "api/status")[1])["web"]["encoded"] > first["encoded"] + 5, 5)
     status, jpeg = get(url + "snapshot.jpg")
     assert status == 200 and cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR).shape == (240, 320, 3)
-    page.wait_for_function("document.getElementById('detections').textContent.includes('color red')")
+    page.wait_for_function("document.getElementById('detections').textContent.includes('color blob red')")
     assert page.locator("#b-color_track").is_checked()
 
 
@@ -122,7 +115,7 @@ def test_moving_a_slider_changes_the_mask(console, page):
 def test_a_dragged_rectangle_finds_the_ball_and_save_writes_the_file(console, page):
     daemon, url = console
     core = daemon.control.core
-    core.thresholds_set(ME, "red", [0, 250, 250], [255, 255, 255], wait=True)  # finds nothing now
+    assert core.thresholds_set(ME, "red", [0, 250, 250], [255, 255, 255], wait=True)["applied"]  # finds nothing now
     assert wait_until(lambda: not red(daemon), 3)
     box = page.locator("#overlay").bounding_box()
     scale = box["width"] / 320
@@ -135,7 +128,7 @@ def test_a_dragged_rectangle_finds_the_ball_and_save_writes_the_file(console, pa
     page.wait_for_function("Number(document.getElementById('auto-result').dataset.inside) > 0", timeout=10000)
     result = page.locator("#auto-result")
     assert float(result.get_attribute("data-inside")) >= 0.95 and float(result.get_attribute("data-outside")) >= 0.95
-    assert core.tuner.wait_applied(5)
+    assert core.tuner.wait_applied(20)
     assert wait_until(lambda: red(daemon), 3)  # the detector finds the ball with the new range
     ball = red(daemon)[0]
     assert abs(ball.center[0] - x) < 4 and abs(ball.center[1] - y) < 4

@@ -403,7 +403,7 @@ class ControlCore:
 
     def _applied(self, wait, out: dict) -> dict:
         if wait:
-            out["applied"] = self.tuner.wait_applied(5.0)
+            out["applied"] = self.tuner.wait_applied(8.0)  # under rovi ctl's 10 s default timeout
         return out
 
     def close(self) -> None:
