@@ -4,8 +4,9 @@
 #
 # Pixel sizes and areas are full-frame pixels, whatever the processing size. Colour names
 # refer to a thresholds file: a name is looked up next to this config, then in the working
-# directory, then among rovi's shipped sets (thresholds/lab.yaml: Hiwonder LAB red, green,
-# blue, black, white and yellow; manchester.yaml and robotway.yaml: HSV sets).
+# directory, then among rovi's shipped sets (thresholds/lab.yaml: rovi's LAB red, green, blue,
+# yellow, black and white, kept off grey; hiwonder.yaml: the Hiwonder kits' LAB table;
+# manchester.yaml and robotway.yaml: HSV sets; see thresholds/README.md).
 
 detectors:
   color:                       # colour blobs, tracked, with a majority vote
@@ -50,16 +51,23 @@ detectors:
     param1: 300
     param2: 0.85
     max_circles: 8
+    min_fill: 0.9              # share of each circle the colour must cover
+    max_deviation: 0.02        # RMS radial deviation of the outline / radius (+ 0.25 px): no hexagons
 
   shapes:                      # triangle / quadrilateral / pentagon / hexagon / circle
     thresholds: lab.yaml
     colors: [red, green, blue, yellow]
+    grey: auto                 # greyscale shapes too: auto (polarity from the border), dark, light, off
+    grey_threshold: 0          # 0 = Otsu; the course's fixed threshold is 127
+    grey_contrast: 40          # Otsu: grey levels between the two sides, else no greyscale shapes
     size: []                   # full frame keeps corners sharp
     blur: 3
     open: 3
     min_area: 400
     epsilon: 0.03              # approxPolyDP tolerance, fraction of the hull perimeter
     circle_fill: 0.88          # area / enclosing-circle area that makes a circle
+    min_fill: 0.1              # below: a sliver, not a shape
+    min_solidity: 0.8          # area / convex hull area below which a contour is ragged
 
   traffic_light:               # red / yellow / green lamp, or off
     size: [320, 240]
