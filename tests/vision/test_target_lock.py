@@ -47,3 +47,23 @@ def test_track_follows_the_same_track_id(seen):
     assert len(set(ids[:10])) == 1 and ids[0] is not None
     assert all(t.center[0] < 300 for t in picked[:10])
     assert ids[10:13] == [None] * 3 and ids[13] not in (None, ids[0])
+
+
+def test_a_target_that_jumps_past_the_gate_is_still_followed():
+    """A fast turn or a late frame moves the ball more than track_gate: the detector starts a new
+    track for it, and the lock takes that one at once (the ball already in view is not taken)."""
+    detector = ColorDetector(ColorDetector.Params(colors=["red"], vote_frames=0))
+    b = ColorTrack(ColorTrack.Params(color="red"), ENV)
+    sides = []
+    for i in range(8):
+        x = 200.0 if i < 4 else 340.0  # 140 px in one frame
+        objects = [scene.Ball((x, 300.0), 30.0, "red")]
+        if i >= 2:  # a bigger ball, already in view when ours jumps
+            objects.append(scene.Ball((560.0, 100.0), 50.0, "red"))
+        frame = scene.render(scene.Scene(objects, noise=3), (640, 480), i)[0]
+        p = Perception(t=i * 0.1, frame_t=i * 0.1, frame_size=(640, 480),
+                       detections=tuple(detector.detect(frame)), vision_ok=True)
+        prop = b.propose(p)
+        sides.append(None if prop is None else float(prop.reason.split(" at ")[1]))
+    expected = [(200.0 - 320) / 320] * 4 + [(340.0 - 320) / 320] * 4  # ours throughout, never the big one
+    assert all(s is not None and abs(s - e) < 0.02 for s, e in zip(sides, expected)), sides

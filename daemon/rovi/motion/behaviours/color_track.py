@@ -35,8 +35,9 @@ def blob_size(d: Detection) -> float:
 class TargetLock:
     """Follow one track: the largest blob starts it, then the blob with its ``track_id`` is the
     target. While that track is missing (up to ``patience`` new frames) there is no target rather
-    than another blob; after that the largest blob starts a new lock. Detections without a track
-    id (0) are simply the largest."""
+    than a blob that was already in view; a track born in the frame ours went missing is taken
+    (our target jumped further than the tracker's gate). After ``patience`` frames the largest
+    blob starts a new lock. Detections without a track id (0) are simply the largest."""
 
     def __init__(self, patience: int):
         self.patience = patience
@@ -54,6 +55,13 @@ class TargetLock:
             if same:
                 self.missed = 0
                 return max(same, key=blob_size)
+            newborn = [d for d in found if getattr(d, "age", 0) == 1]
+            if newborn:
+                # a track that began this frame as ours vanished: ours jumped past the tracker's
+                # gate (a fast turn, a late frame). Blobs already there are what the lock ignores.
+                target = max(newborn, key=blob_size)
+                self.track_id, self.missed = getattr(target, "track_id", 0), 0
+                return target
             if new_frame:
                 self.missed += 1
             if self.missed <= self.patience:
