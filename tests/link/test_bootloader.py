@@ -119,7 +119,9 @@ def test_watchdog_reset_comes_back_through_the_bootloader(mega, robots):
     # The bootloader cleared MCUSR; the firmware's .noinit marker survived the reset (simavr keeps
     # SRAM across resets, as the chip does), so the cause is still known: unless the hang caught
     # the MCU inside an ISR, where no Timer3 tick could leave the marker, and then it says unknown.
-    assert robot.identify.reset_cause == (m.ResetCause.WATCHDOG if hang["interrupts"] else 0)
+    state = mega.state()
+    assert robot.identify.reset_cause == (m.ResetCause.WATCHDOG if hang["interrupts"] else 0), \
+        (hang, events, state["resets"] - resets, state["board"], robot.stats)
     assert mega.state()["motors"][:2] == [0, 0]
     assert robot.wait_acked(robot.set_motors([60, 60]), 1) == m.Result.OK
     assert wait_until(lambda: mega.state()["motors"][:2] == [60, 60], 1)
