@@ -22,18 +22,35 @@ test: deps
 	$(MAKE) -C firmware/sim
 	$(PYTEST) -q --durations=30
 
-# rovi in its own venv (/opt/rovi), linked to the unit's ExecStart path; a config already there is kept.
-install: deps
+# rovi in its own venv (/opt/rovi), linked to the unit's ExecStart path. It needs only
+# SERVICE_PACKAGES (not the test toolchain). CONFIG is installed as /etc/rovi/rovi.yaml only if
+# `rovi check` accepts it and no config is there yet; an existing config is kept, and checked.
+CONFIG ?= examples/turbopi.yaml
+install:
+	./tools/install-deps.sh --service
 	[ -x /opt/rovi/bin/python ] || python3 -m venv /opt/rovi
 	/opt/rovi/bin/python -m pip install -q .
 	ln -sf /opt/rovi/bin/rovi /usr/local/bin/rovi
 	getent group i2c >/dev/null || groupadd --system i2c
+	@if [ -f /etc/rovi/rovi.yaml ]; then \
+	  echo "keeping the existing /etc/rovi/rovi.yaml"; \
+	  /usr/local/bin/rovi check -c /etc/rovi/rovi.yaml >/dev/null || \
+	    { echo "make install: /etc/rovi/rovi.yaml is rejected by rovi check (kept as it is); fix it" >&2; exit 2; }; \
+	else \
+	  /usr/local/bin/rovi check -c $(CONFIG) >/dev/null || \
+	    { echo "make install: refusing to install $(CONFIG): rovi check rejects it" >&2; exit 2; }; \
+	  install -D -m 0644 $(CONFIG) /etc/rovi/rovi.yaml; \
+	fi
 	install -D -m 0644 systemd/rovi.service /etc/systemd/system/rovi.service
 	install -D -m 0644 systemd/99-rovi.rules /etc/udev/rules.d/99-rovi.rules
-	[ -f /etc/rovi/rovi.yaml ] || install -D -m 0644 examples/turbopi.yaml /etc/rovi/rovi.yaml
-	/usr/local/bin/rovi check -c /etc/rovi/rovi.yaml
-	-udevadm control --reload-rules && udevadm trigger --subsystem-match=tty
-	-systemctl daemon-reload
+	@if ! command -v udevadm >/dev/null; then \
+	  echo "udevadm not found (no udev here): the rules are in /etc/udev/rules.d/99-rovi.rules but not loaded," \
+	    "so /dev/rovi-mcu will not appear until udev runs"; \
+	elif ! { udevadm control --reload-rules && udevadm trigger --subsystem-match=tty; }; then \
+	  echo "udevadm could not reload the rules (is systemd-udevd running?): /dev/rovi-mcu may be missing" >&2; \
+	fi
+	@if [ -d /run/systemd/system ]; then systemctl daemon-reload; \
+	else echo "systemd is not running here: the unit is installed; run systemctl daemon-reload once it is"; fi
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -1,8 +1,13 @@
 #!/usr/bin/env bash
 # Install what `make demo` and `make test` need on a Debian 12 machine, idempotently:
 # the apt packages (only those missing), then a .venv with rovi and its test extras.
+# `--service` installs only what `make install` needs (SERVICE_PACKAGES: no test toolchain, no .venv).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+# What `make install` needs to build and run rovi in /opt/rovi: systemd-python compiles against
+# libsystemd, pyzbar loads libzbar. tests/service/nspawn.py reads this list for its container root.
+SERVICE_PACKAGES=(python3 python3-venv python3-dev gcc pkg-config libsystemd-dev libzbar0)
 
 APT_PACKAGES=(
   python3 python3-venv python3-dev gcc g++ make pkg-config
@@ -12,7 +17,11 @@ APT_PACKAGES=(
   clang libclang-rt-14-dev
   chromium  # the web console's browser tests (Playwright drives /usr/bin/chromium)
   systemd
+  debootstrap mmdebstrap systemd-container
 )
+if [ "${1:-}" = "--service" ]; then
+  APT_PACKAGES=("${SERVICE_PACKAGES[@]}")
+fi
 
 missing=()
 for pkg in "${APT_PACKAGES[@]}"; do
@@ -27,6 +36,8 @@ if [ ${#missing[@]} -gt 0 ]; then
   apt-get update -qq
   DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null
 fi
+
+[ "${1:-}" = "--service" ] && exit 0
 
 PY=${PYTHON:-python3}
 stamp=.venv/.installed
