@@ -73,12 +73,13 @@ def config_dir(locate, path: tuple[str, ...]) -> Path | None:
     return None if not name or name.startswith("<") else Path(name).parent
 
 
-class ParamProblems(ValueError):
-    """Every ``(key, message)`` wrong with a detector's parameters, raised when they are built."""
+class ParamProblems(ConfigError):
+    """Every ``(key, message)`` wrong with a detector's parameters, raised when they are built
+    (``pairs``); ``params_from_dict`` turns them into ``file:line: key: message`` problems."""
 
-    def __init__(self, problems: list[tuple[str, str]]):
-        super().__init__("; ".join(f"{k}: {m}" for k, m in problems))
-        self.problems = problems
+    def __init__(self, pairs: list[tuple[str, str]]):
+        super().__init__([f"{k}: {m}" for k, m in pairs])
+        self.pairs = pairs
 
 
 class _Collect(Context):
@@ -242,7 +243,7 @@ def params_from_dict(cls: type, values: dict[str, Any], where: str = "", *, loca
     try:
         return cls(**values)
     except ParamProblems as exc:
-        raise ConfigError([f"{at_nested(key)}{message}" for key, message in exc.problems]) from None
+        raise ConfigError([f"{at_nested(key)}{message}" for key, message in exc.pairs]) from None
     except (TypeError, ValueError) as exc:
         message = str(exc)
         key, sep, rest = message.partition(": ")
