@@ -101,7 +101,7 @@ def test_replug_reconnects_through_the_bootloader(mega, robots):
     board = mega.state()["board"]
     assert board["power_ons"] == 2 and os.path.realpath(mega.link) == board["pty"]
     assert board["rx_in_boot_total"] == 0  # silent through the power-on and the DTR boot
-    assert events[-1] == "link_up" and robot.identify.reset_cause == 0
+    assert "link_up" in events[events.index("link_down"):] and robot.identify.reset_cause == 0
     assert robot.wait_acked(robot.set_motors([60, 60]), 1) == m.Result.OK
 
 
@@ -113,9 +113,12 @@ def test_watchdog_reset_comes_back_through_the_bootloader(mega, robots):
     robot.set_motors([70, 70])
     hang = mega.command({"cmd": "hang"})
     assert wait_until(lambda: mega.state()["resets"] == resets + 1, 3 * mega.stretch)
-    # Back within the bootloader's programming-mode timeout plus a boot, whether or not the host's
-    # last frames reached the bootloader (the session goes silent as soon as the MCU stops answering).
-    assert wait_until(lambda: robot.state == "up", (BOOTLOADER_EXIT_S + HANDSHAKE_S) * mega.stretch)
+    # The session notices (an unanswered frame, or the boot IDENTIFY while up), then is back within
+    # the bootloader's programming-mode timeout plus a boot, whether or not the host's last frames
+    # reached the bootloader (the session goes silent as soon as the MCU stops answering).
+    assert wait_until(lambda: {"link_down", "mcu_reset"} & {e for e, _ in events}, 3 * mega.stretch)
+    assert wait_until(lambda: robot.state == "up" and "link_up" in [e for e, _ in events],
+                      (BOOTLOADER_EXIT_S + HANDSHAKE_S) * mega.stretch)
     # The bootloader cleared MCUSR; the firmware's .noinit marker survived the reset (simavr keeps
     # SRAM across resets, as the chip does), so the cause is still known: unless the hang caught
     # the MCU inside an ISR, where no Timer3 tick could leave the marker, and then it says unknown.
