@@ -4,7 +4,9 @@ process (built-in emulator, synthetic camera: a red ball at 80 % of the width, c
 import http.client
 import json
 import os
+import socket
 import stat
+import time
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -83,6 +85,31 @@ def mask_pixels(url, color="red") -> int:
 
 def red(daemon):
     return [d for d in daemon.pipeline.latest.detections if d.label == "red" and d.kind == "blob"]
+
+
+def test_a_stalled_viewer_gets_frames_dropped_not_queued(console):
+    """Runs before any page is open: the stalled client is the only viewer."""
+    daemon, url = console
+    frames = daemon.control.web.frames
+    host, port = url.removeprefix("http://").rstrip("/").split(":")
+    stalled = socket.socket()
+    stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # before connect: a small window
+    stalled.connect((host, int(port)))
+    try:
+        stalled.sendall(b"GET /stream.mjpg HTTP/1.1\r\nHost: rovi\r\n\r\n")  # and never reads
+
+        def settled():
+            before = frames.encoded
+            time.sleep(1.0)
+            return frames.encoded == before
+
+        assert wait_until(settled, 20, poll=0)  # its socket buffers are full: no more encoding for it
+        encoded, seq = frames.encoded, daemon.pipeline.latest.seq
+        assert wait_until(lambda: daemon.pipeline.latest.seq >= seq + 10, 10)  # the pipeline goes on
+        assert frames.encoded == encoded
+        assert daemon.control.web.viewers == 1
+    finally:
+        stalled.close()
 
 
 def test_the_page_loads_and_the_stream_shows_frames(console, page):

@@ -19,6 +19,7 @@ import json
 import logging
 import os
 import secrets
+import socket
 import threading
 import time
 from pathlib import Path
@@ -35,6 +36,7 @@ STATIC = Path(__file__).resolve().parent / "static"
 FILES = {"index.html": "text/html", "console.js": "application/javascript", "console.css": "text/css"}
 BOUNDARY = "rovi-frame"
 POLL_S = 0.01  # how often a stream looks for a new frame
+SEND_BUFFER = 128 * 1024  # bytes the kernel may hold for one stream viewer
 
 
 def is_loopback(host: str) -> bool:
@@ -273,6 +275,11 @@ class WebConsole:
         response = self._web.StreamResponse(headers={
             "Content-Type": f"multipart/x-mixed-replace; boundary={BOUNDARY}", "Cache-Control": "no-store"})
         await response.prepare(request)
+        sock = request.transport.get_extra_info("socket") if request.transport is not None else None
+        if sock is not None:
+            # the kernel would otherwise buffer megabytes (seconds of frames) for a slow viewer: keep
+            # about two frames in flight, so write() waits and the next frame sent is the newest
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER)
         period = 1.0 / self.cfg.stream_fps
         sent_seq, sent_gen, next_t = None, None, 0.0
         self.viewers += 1
@@ -294,7 +301,7 @@ class WebConsole:
                 # write() waits while the client's socket is full: a slow client gets the newest frame next
                 await response.write(b"--" + BOUNDARY.encode() + b"\r\nContent-Type: image/jpeg\r\nContent-Length: "
                                      + str(len(got[1])).encode() + b"\r\n\r\n" + got[1] + b"\r\n")
-        except (ConnectionResetError, RuntimeError):
+        except (ConnectionError, RuntimeError):
             pass  # the viewer went away (or the server is stopping)
         finally:
             self.viewers -= 1
