@@ -93,7 +93,7 @@ class Daemon:
             self.robot.close()
             self.source.close()
             raise RoviError(f"robot.motor_map uses channel {max(cfg.robot.motor_map)}, the board has {channels} motors")
-        event(log, "link_up", "link up: %s on %s", getattr(ident, "board", "?"), cfg.link.port, link=self.link_state)
+        event(log, "link_up", "link up: %s on %s", getattr(ident, "board", "?"), cfg.link.port, rovi_link=self.link_state)
         self.robot.add_listener(self._on_link_event)
         if cfg.pid.motor_mode == "ticks":
             w = cfg.pid.wheel
