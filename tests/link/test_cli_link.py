@@ -58,9 +58,10 @@ def test_out_of_range_is_a_usage_error(port):
     assert port.state()["servos"][0] == 0
 
 
-def test_missing_port_is_a_runtime_failure():
+def test_missing_port_is_a_usage_error_named_before_anything_opens():
+    # docs/cli.md: a --port naming no device is refused where it is parsed, like any bad argument.
     result = rovi("link", "--port", "/dev/nonexistent-rovi", "info")
-    assert result.returncode == 1 and "/dev/nonexistent-rovi" in result.stderr
+    assert result.returncode == 2 and "/dev/nonexistent-rovi" in result.stderr
     assert "Traceback" not in result.stderr
 
 
