@@ -159,7 +159,7 @@ def _main(args: argparse.Namespace) -> int:
             print(f"rovi ctl: no answer from {path}: {exc}", file=sys.stderr)
             return 1
     if not line:
-        print(f"rovi ctl: the daemon closed the connection without answering", file=sys.stderr)
+        print("rovi ctl: the daemon closed the connection without answering", file=sys.stderr)
         return 1
     answer = json.loads(line)
     if not answer.get("ok"):

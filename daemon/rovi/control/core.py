@@ -152,7 +152,7 @@ class ControlCore:
         behaviours = []
         for b in self.all:
             p = proposals.get(b.name)
-            behaviours.append({"name": b.name, "enabled": b.name in self.enabled, "params": _params_json(b.params),
+            behaviours.append({"name": b.name, "enabled": b.name in self.enabled, "params": dataclasses.asdict(b.params),
                                "proposal": _proposal_json(p) if p is not None else None})
         return {
             "state": self.state(),
@@ -231,7 +231,7 @@ class ControlCore:
             self._publish()
         changed = ", ".join(f"{k}={v!r}" for k, v in params.items())
         self._log(who, f"set {name} {changed}")
-        return {"name": name, "params": _params_json(new_params)}
+        return {"name": name, "params": dataclasses.asdict(new_params)}
 
     def _detector_sections(self) -> dict:
         return {d.name: dataclasses.asdict(d.params) for d in self.daemon.pool.detectors}
@@ -429,10 +429,6 @@ def _refused(problems: list[str]) -> ControlError:
     text = "; ".join(p.removeprefix("<control>: ") for p in problems)
     first = problems[0].removeprefix("<control>: ").split(":", 1)[0]
     return ControlError(text, first)
-
-
-def _params_json(params) -> dict:
-    return {k: v for k, v in dataclasses.asdict(params).items()}
 
 
 def _proposal_json(p: Proposal) -> dict:

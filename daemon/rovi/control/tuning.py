@@ -17,7 +17,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 
 from rovi.errors import ControlError
 from rovi.resources import data_dir
