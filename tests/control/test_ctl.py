@@ -4,13 +4,16 @@ import contextlib
 import io
 import json
 import os
+import signal
 import stat
 import subprocess
 import sys
+import time
 
 import pytest
 
 from rovi.cli import main
+from rovi.link.control import wait_until
 
 from tests.control.conftest import CONFIG
 from tests.service.conftest import DaemonProcess
@@ -97,3 +100,26 @@ def test_watch_streams_detections_and_decisions_as_json_lines(daemon):
 def test_no_daemon_exits_1_with_a_plain_message(tmp_path):
     out = ctl_process(tmp_path / "none.sock", "status")
     assert out.returncode == 1 and "cannot reach the daemon" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_hold_keeps_a_behaviour_on_while_the_command_lives_and_stops_it_when_it_dies(daemon):
+    proc, sock = daemon
+    assert ctl(sock, "disable", "color_track").returncode == 0
+    holder = subprocess.Popen([sys.executable, "-m", "rovi", "ctl", "--socket", str(sock), "--client", "joystick",
+                               "enable", "color_track", "--hold", "0.6"], stdout=subprocess.PIPE, text=True,
+                              start_new_session=True)
+    try:
+        first = json.loads(holder.stdout.readline())
+        assert first["enabled"] is True and first["hold_s"] == 0.6
+        time.sleep(1.5)  # well past the lease: the heartbeats keep it
+        assert next(b for b in json.loads(ctl(sock, "status").stdout)["behaviours"]
+                    if b["name"] == "color_track")["enabled"]
+    finally:
+        os.killpg(holder.pid, signal.SIGKILL)  # as a dropped ssh session would leave it
+        holder.wait(5)
+    assert wait_until(lambda: not next(b for b in json.loads(ctl(sock, "status").stdout)["behaviours"]
+                                       if b["name"] == "color_track")["enabled"], 5)
+    assert proc.wait_event("control", timeout=5)
+    assert wait_until(lambda: any("expired" in line and "stopped color_track by ctl:joystick" in line
+                                  for line in proc.events("control")), 5)
+    assert ctl(sock, "enable", "color_track").returncode == 0

@@ -13,6 +13,7 @@ import json
 import os
 import socket
 import sys
+import time
 from pathlib import Path
 
 import yaml
@@ -65,14 +66,21 @@ def register(sub: argparse._SubParsersAction) -> None:
         p = cmd(name, text, name)
         p.add_argument("name", help="behaviour (its key under behaviours:)")
         if name == "enable":
-            p.add_argument("--lease", help="lease id: the behaviour stops when the lease's heartbeats stop")
+            hold = p.add_mutually_exclusive_group()
+            hold.add_argument("--lease", help="lease id: the behaviour stops when the lease's heartbeats stop")
+            hold.add_argument("--hold", type=float, metavar="SECONDS",
+                              help="take a lease and heartbeat it until this command ends (Ctrl-C, a lost "
+                                   "ssh session): then the behaviour stops within SECONDS")
     p = cmd("set", "set a behaviour's parameters (checked like the config)", "set")
     p.add_argument("name")
     p.add_argument("params", nargs="+", type=_assignment, metavar="KEY=VALUE", help="values are YAML: 0.3, true, red")
     p = cmd("target", "the colour the colour-following behaviours follow", "target")
     p.add_argument("color")
     p = cmd("run", "running on: behaviours drive the motors", "run")
-    p.add_argument("--lease", help="lease id: running goes off when the lease's heartbeats stop")
+    hold = p.add_mutually_exclusive_group()
+    hold.add_argument("--lease", help="lease id: running goes off when the lease's heartbeats stop")
+    hold.add_argument("--hold", type=float, metavar="SECONDS",
+                      help="take a lease and heartbeat it until this command ends: then running goes off")
     cmd("stop", "running off: motors stopped until run", "run")
     cmd("estop", "emergency stop: STOP now, latched until resume", "estop")
     cmd("resume", "clear a latched e-stop", "resume")
@@ -149,24 +157,61 @@ def _main(args: argparse.Namespace) -> int:
               f"(is rovi running with control.socket set? --socket PATH)", file=sys.stderr)
         return 1
     with sock, sock.makefile("rwb") as stream:
-        stream.write(json.dumps(request).encode() + b"\n")
-        stream.flush()
         if request.get("op") == "watch":
+            stream.write(json.dumps(request).encode() + b"\n")
+            stream.flush()
             return _watch(sock, stream, args.count)
-        try:
-            line = stream.readline()
-        except OSError as exc:
-            print(f"rovi ctl: no answer from {path}: {exc}", file=sys.stderr)
-            return 1
-    if not line:
-        print("rovi ctl: the daemon closed the connection without answering", file=sys.stderr)
+        hold = getattr(args, "hold", None)
+        if hold is not None:
+            return _hold(stream, request, hold, path)
+        answer = _ask(stream, request, path)
+    if answer is None:
         return 1
-    answer = json.loads(line)
     if not answer.get("ok"):
         print(f"rovi ctl: {answer.get('error')}", file=sys.stderr)
         return 2
     print(json.dumps(answer["result"]))
     return 0
+
+
+def _ask(stream, request: dict, path: str) -> dict | None:
+    """One request, one answer (None, after saying why, when none comes)."""
+    try:
+        stream.write(json.dumps(request).encode() + b"\n")
+        stream.flush()
+        line = stream.readline()
+    except OSError as exc:
+        print(f"rovi ctl: no answer from {path}: {exc}", file=sys.stderr)
+        return None
+    if not line:
+        print("rovi ctl: the daemon closed the connection without answering", file=sys.stderr)
+        return None
+    return json.loads(line)
+
+
+def _hold(stream, request: dict, seconds: float, path: str) -> int:
+    """``--hold``: a lease, the request under it, then heartbeats at a third of the lease until stopped."""
+    client = request["client"]
+    lease = _ask(stream, {"op": "lease", "seconds": seconds, "client": client}, path)
+    if lease is None:
+        return 1
+    if not lease.get("ok"):
+        print(f"rovi ctl: {lease.get('error')}", file=sys.stderr)
+        return 2
+    lease_id = lease["result"]["lease"]
+    answer = _ask(stream, {**request, "lease": lease_id}, path)
+    if answer is None:
+        return 1
+    if not answer.get("ok"):
+        print(f"rovi ctl: {answer.get('error')}", file=sys.stderr)
+        return 2
+    print(json.dumps({**answer["result"], "lease": lease_id, "hold_s": seconds}), flush=True)
+    while True:  # until Ctrl-C or a signal; the lease then expires and the daemon stops what it started
+        time.sleep(seconds / 3)
+        beat = _ask(stream, {"op": "heartbeat", "lease": lease_id, "client": client}, path)
+        if beat is None or not beat.get("ok"):
+            print(f"rovi ctl: the lease ended: {beat.get('error') if beat else 'no daemon'}", file=sys.stderr)
+            return 1
 
 
 def _watch(sock: socket.socket, stream, count: int) -> int:
