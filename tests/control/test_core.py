@@ -128,9 +128,8 @@ def test_lease_expiry_stops_what_the_client_started_within_one_tick(served, core
     assert turning(served)
     last = time.monotonic()
     with caplog.at_level("WARNING", logger="rovi.control"):
-        assert wait_until(lambda: not core.leases, 3)
+        assert wait_until(lambda: [r for r in emu.received_of("STOP") if r.t > last], 3), "no STOP after expiry"
     stops = [r.t for r in emu.received_of("STOP") if r.t > last]
-    assert stops, "the lease expired without a STOP"
     tick = 1 / served.config.pipeline.tick_hz
     # due at last + 0.4; checked every LEASE_TICK_S; 0.1 s for a loaded machine's scheduling
     assert last + 0.4 <= stops[0] <= last + 0.4 + LEASE_TICK_S + tick + 0.1, stops[0] - last

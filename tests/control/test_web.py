@@ -159,8 +159,9 @@ def test_a_dragged_rectangle_finds_the_ball_and_save_writes_the_file(console, pa
     assert wait_until(lambda: red(daemon), 3)  # the detector finds the ball with the new range
     ball = red(daemon)[0]
     assert abs(ball.center[0] - x) < 4 and abs(ball.center[1] - y) < 4
-    page.locator("#save").click()
     saved_path = Path(core.tuner.file().save_path)
+    saved_path.unlink(missing_ok=True)  # an earlier test may have saved there
+    page.locator("#save").click()
     assert wait_until(lambda: saved_path.exists(), 5)
     assert thresholds.load(saved_path).colors["red"] == core.tuner.file().colors["red"]
     page.wait_for_function("document.getElementById('message').textContent.startsWith('saved ')")
