@@ -1,0 +1,442 @@
+"""The unit and ``make install`` against a real systemd, booted in a systemd-nspawn container.
+
+One container per module (tests/service/nspawn.py: cached Debian root, tmpfs overlay per boot).
+``make install`` runs in it from a copy of the checked-out tree; the daemon then runs as the
+installed unit with a synthetic camera and ``rovi emulate`` on a pty as its Arduino (a stand-in
+serial device owned by group dialout, which only the unit's SupplementaryGroups= opens).
+The figures (start to READY, watchdog restart, exposure) go to build/systemd-real.json.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import re
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from tests.service import nspawn
+
+pytestmark = pytest.mark.timeout(900)  # the first test pays for a cold root build (debootstrap)
+
+ROOT = nspawn.ROOT
+FIGURES: dict[str, float | str] = {}
+LINK = "/run/rovi-emu/tty"
+CONFIG = "/etc/rovi/rovi.yaml"
+SAFE_ROBOT = """
+robot:
+  kinematics: diff
+  wheel_radius_m: 0.033
+  track_width_m: 0.15
+  ticks_per_rev: 1320
+  max_wheel_speed_mps: 0.5
+  motor_map: [0, 1]
+pid:
+  heading: {kp: 2.5, ki: 0.0, kd: 0.15}
+logging:
+  level: INFO
+  target: journal
+stats:
+  interval_s: 1
+"""
+# A red ball held still right of centre: colour tracking keeps turning toward it, so the motors
+# run until STOP.
+SERVICE_CONFIG = f"""
+camera:
+  source: synthetic
+  width: 320
+  height: 240
+  fps: 15
+  synthetic: {{ball: red, x: 0.8, vx: 0.0, radius: 30, noise: 3}}
+detectors:
+  color: {{thresholds: lab.yaml, colors: [red]}}
+behaviours:
+  color_track: {{color: red, forward_mps: 0.1}}
+link:
+  port: {LINK}
+{SAFE_ROBOT}"""
+IMAGES_CONFIG = f"""
+camera:
+  source: images
+  path: /etc/rovi/frames
+  width: 320
+  height: 240
+  fps: 15
+detectors:
+  color: {{thresholds: lab.yaml, colors: [red]}}
+behaviours:
+  color_track: {{color: red, forward_mps: 0.0}}
+link:
+  port: {LINK}
+{SAFE_ROBOT}"""
+BAD_CONFIG = SERVICE_CONFIG + "bogus:\n  x: 1\n"
+
+
+# ---------------------------------------------------------------------------------------- fixtures
+
+@pytest.fixture(scope="module")
+def container(tmp_path_factory):
+    try:
+        root, wheels = nspawn.prepare()
+    except nspawn.NspawnUnavailable as exc:
+        pytest.skip(f"no systemd-nspawn container on this machine: {exc}")
+    src = nspawn.tree_copy(tmp_path_factory.mktemp("tree"))
+    src.chmod(0o755)
+    box = nspawn.Container(root, binds={str(src): "/src"}, ro_binds={str(wheels): nspawn.WHEELHOUSE})
+    try:
+        box.boot()
+    except nspawn.NspawnUnavailable as exc:
+        pytest.skip(f"systemd-nspawn cannot boot here: {exc}")
+    try:
+        yield box
+    finally:
+        box.stop()
+        (ROOT / "build").mkdir(exist_ok=True)
+        (ROOT / "build/systemd-real.json").write_text(json.dumps(FIGURES, indent=2) + "\n")
+
+
+@pytest.fixture(scope="module")
+def installed(container):
+    """``make install``: first with a config ``rovi check`` rejects, then twice for real, the second
+    time over a config the user edited. Returns the three results, for the tests to judge."""
+    env = {"PIP_NO_INDEX": "1"}  # the root's wheelhouse has every dependency: no download per run
+    container.run(f"cat > /src/bad.yaml", input=BAD_CONFIG, check=True)
+    refused = container.run("make -C /src install CONFIG=/src/bad.yaml", env=env, timeout=600)
+    refused_left = container.run(f"test -e {CONFIG}").returncode == 0
+    first = container.run("make -C /src install", env=env, timeout=600)
+    container.run(f"echo '# edited by the user' >> {CONFIG}", check=True)
+    second = container.run("make -C /src install", env=env, timeout=600)
+    return {"refused": refused, "refused_left_config": refused_left, "first": first, "second": second}
+
+
+@pytest.fixture(scope="module")
+def emulator(container, installed):
+    """``rovi emulate`` as the robot's board, on a pty linked at LINK; JSON commands on its stdin."""
+    container.run("mkdir -p /run/rovi-emu", check=True)
+    proc = container.spawn(["/usr/local/bin/rovi", "emulate", "--json", "--link", LINK])
+    try:
+        hello = json.loads(proc.stdout.readline())
+        # A serial port as udev would leave it (99-rovi.rules: GROUP="dialout", MODE="0660").
+        container.run(f"chgrp dialout {hello['pty']} && chmod 0660 {hello['pty']}", check=True)
+        yield Emulator(proc)
+    finally:
+        nspawn.Container.kill_spawned(proc)
+
+
+class Emulator:
+    def __init__(self, proc):
+        self.proc = proc
+
+    def ask(self, **cmd) -> dict:
+        self.proc.stdin.write(json.dumps(cmd) + "\n")
+        self.proc.stdin.flush()
+        return json.loads(self.proc.stdout.readline())
+
+
+@pytest.fixture
+def service(container, emulator):
+    """The installed unit running SERVICE_CONFIG (started if it is not)."""
+    if show(container, "ActiveState")["ActiveState"] != "active" or read(container, CONFIG) != SERVICE_CONFIG:
+        start_with(container, SERVICE_CONFIG)
+    return container
+
+
+# ----------------------------------------------------------------------------------------- helpers
+
+def show(box, *props: str) -> dict[str, str]:
+    out = box.run(["systemctl", "show", "rovi", "-p", ",".join(props)], check=True).stdout
+    return dict(line.split("=", 1) for line in out.splitlines() if "=" in line)
+
+
+def read(box, path: str) -> str:
+    return box.run(["cat", path]).stdout
+
+
+def cursor(box) -> str:
+    out = box.run(["journalctl", "-n", "0", "--show-cursor", "-q"]).stdout
+    match = re.search(r"-- cursor: (\S+)", out)
+    return match.group(1) if match else ""
+
+
+def journal(box, after: str, *matches: str) -> list[dict]:
+    """Entries of the rovi unit (its own and systemd's about it) after ``after``, oldest first."""
+    box.run(["journalctl", "--sync"])
+    argv = ["journalctl", "-o", "json", "--no-pager", "-u", "rovi"] + (["--after-cursor", after] if after else [])
+    out = box.run(argv + list(matches)).stdout
+    return [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+
+
+def messages(entries: list[dict]) -> list[str]:
+    return [e.get("MESSAGE", "") for e in entries if isinstance(e.get("MESSAGE"), str)]
+
+
+def wait_for(predicate, timeout: float, poll: float = 0.1):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(poll)
+    return predicate()
+
+
+def start_with(box, config: str, expect_ok: bool = True):
+    """Install ``config`` and (re)start the unit; returns (seconds systemctl start took, its result)."""
+    box.run(["systemctl", "stop", "rovi"], timeout=60)
+    box.run(["systemctl", "reset-failed", "rovi"])
+    box.run(f"cat > {CONFIG}", input=config, check=True)
+    started = time.monotonic()
+    result = box.run(["systemctl", "start", "rovi"], timeout=90)  # Type=notify: returns at READY=1
+    took = time.monotonic() - started
+    if expect_ok:
+        assert result.returncode == 0, result.output + box.run(["journalctl", "-u", "rovi", "-n", "40"]).stdout
+    return took, result
+
+
+def seconds(box, prop: str) -> float:
+    """A time property of the unit (WatchdogUSec, RestartUSec, TimeoutStopUSec) in seconds."""
+    value = box.run(["systemctl", "show", "rovi", "-P", prop]).stdout.strip()
+    total = 0.0
+    for number, unit in re.findall(r"([0-9.]+)(min|ms|us|s)", value):
+        total += float(number) * {"min": 60, "s": 1, "ms": 1e-3, "us": 1e-6}[unit]
+    return total
+
+
+def restarted_from(box, old_pid: str) -> bool:
+    s = show(box, "MainPID", "ActiveState", "SubState")
+    return s["MainPID"] not in ("0", old_pid) and s["ActiveState"] == "active" and s["SubState"] == "running"
+
+
+# ----------------------------------------------------------------------------------- make install
+
+def test_make_install_refuses_a_config_that_rovi_check_rejects(installed):
+    refused = installed["refused"]
+    assert refused.returncode != 0
+    assert "refusing to install /src/bad.yaml" in refused.stderr
+    assert re.search(r"/src/bad\.yaml:\d+: bogus: unknown section", refused.stderr), refused.output[-3000:]
+    assert not installed["refused_left_config"]
+
+
+def test_make_install_needs_no_test_toolchain_and_says_udevadm_is_missing(container, installed):
+    first = installed["first"]
+    assert first.returncode == 0, first.output[-4000:]
+    assert "udevadm not found" in first.stdout and "not loaded" in first.stdout
+    for tool in ("avr-gcc", "simavr", "clang", "udevadm"):
+        assert container.run(["sh", "-c", f"command -v {tool}"]).returncode != 0, f"{tool} in the container"
+    assert container.run(["cmp", "/src/examples/turbopi.yaml", CONFIG]).returncode != 0  # user edited it
+    assert container.run(["cmp", "/src/systemd/rovi.service", "/etc/systemd/system/rovi.service"]).returncode == 0
+    assert container.run(["test", "-f", "/etc/udev/rules.d/99-rovi.rules"]).returncode == 0
+    assert container.run(["getent", "group", "i2c"]).returncode == 0
+    assert show(container, "LoadState")["LoadState"] == "loaded"  # daemon-reload ran
+
+
+def test_make_install_twice_keeps_the_existing_config(container, installed):
+    second = installed["second"]
+    assert second.returncode == 0, second.output[-4000:]
+    assert "keeping the existing /etc/rovi/rovi.yaml" in second.stdout
+    assert read(container, CONFIG) == (ROOT / "examples/turbopi.yaml").read_text() + "# edited by the user\n"
+    version = container.run(["/usr/local/bin/rovi", "--help"])
+    assert version.returncode == 0
+
+
+def test_make_install_refuses_to_go_on_over_an_existing_config_that_is_broken(container, installed):
+    saved = read(container, CONFIG)
+    try:
+        container.run(f"cat > {CONFIG}", input=BAD_CONFIG, check=True)
+        run = container.run("make -C /src install", env={"PIP_NO_INDEX": "1"}, timeout=600)
+        assert run.returncode != 0 and "rejected by rovi check (kept as it is)" in run.stderr
+        assert re.search(r"/etc/rovi/rovi\.yaml:\d+: bogus: unknown section", run.stderr)
+        assert read(container, CONFIG) == BAD_CONFIG
+    finally:
+        container.run(f"cat > {CONFIG}", input=saved, check=True)
+
+
+# ---------------------------------------------------------------------------------- running service
+
+def test_start_reaches_ready_with_fps_and_link_in_status(container, emulator):
+    took, _ = start_with(container, SERVICE_CONFIG)
+    FIGURES["start_to_ready_s"] = round(took, 2)
+    s = show(container, "ActiveState", "SubState", "StatusText", "MainPID")
+    assert (s["ActiveState"], s["SubState"]) == ("active", "running")
+    # STATUS= is refreshed every half second; the first one may still show 0 fps
+    def moving_status():
+        match = re.search(r"^running; ([0-9.]+) fps, .*; link up", show(container, "StatusText")["StatusText"])
+        return match if match and float(match.group(1)) > 1.0 else None
+
+    assert wait_for(moving_status, 10), show(container, "StatusText")
+    uid = container.run(["stat", "-c", "%u", f"/proc/{s['MainPID']}"]).stdout.strip()
+    assert uid not in ("", "0")  # DynamicUser
+
+
+def test_journal_carries_the_rovi_fields_and_maps_levels_to_priorities(service):
+    since = cursor(service)
+    wait_for(lambda: journal(service, since, "ROVI_EVENT=stats"), 10)
+    stats = journal(service, since, "ROVI_EVENT=stats")
+    assert stats, "no stats line in the journal"
+    last = stats[-1]
+    assert float(last["ROVI_FPS"]) > 1.0 and float(last["ROVI_LATENCY_P99_MS"]) > 0.0
+    assert last["ROVI_LINK"] == "up" and last["PRIORITY"] == "6" and last["SYSLOG_IDENTIFIER"] == "rovi"
+    ready = journal(service, "", "ROVI_EVENT=ready")
+    assert ready and ready[-1]["PRIORITY"] == "6"
+    link_up = journal(service, "", "ROVI_EVENT=link_up")
+    assert link_up and link_up[-1]["ROVI_LINK"] == "up"
+
+
+PROBE = r"""
+import errno, json, os, sys
+def try_open(path, flags):
+    try:
+        os.close(os.open(path, flags))
+        return "ok"
+    except OSError as exc:
+        return errno.errorcode[exc.errno]
+out = {"uid": os.getuid(), "groups": sorted(os.getgroups())}
+out["read_config"] = try_open("/etc/rovi/rovi.yaml", os.O_RDONLY)
+out["write_state"] = try_open("/var/lib/rovi/probe", os.O_WRONLY | os.O_CREAT)
+out["write_system"] = try_open("/srv/open/probe", os.O_WRONLY | os.O_CREAT)  # mode 1777, under /
+out["write_home"] = try_open("/root/probe", os.O_WRONLY | os.O_CREAT)
+out["devices"] = {p: try_open(p, os.O_RDWR | os.O_NONBLOCK | os.O_NOCTTY) for p in sys.argv[1:]}
+print("ROVI_PROBE " + json.dumps(out), flush=True)
+"""
+# Stand-in character devices with the kernel's own major numbers, so the unit's device rules decide.
+# No hardware sits behind them: an allowed open fails with ENXIO/ENODEV, a denied one with EPERM.
+# systemd resolves DeviceAllow=char-CLASS through /proc/devices when the unit starts, so a class
+# whose driver is not loaded (none of the four on this VM's kernel) allows nothing.
+STAND_INS = {"/dev/video0": (81, 0, "video", "video4linux"), "/dev/ttyACM0": (166, 0, "dialout", "ttyACM"),
+             "/dev/ttyUSB0": (188, 0, "dialout", "ttyUSB"), "/dev/i2c-1": (89, 1, "i2c", "i2c"),
+             "/dev/ttyS3": (4, 67, "dialout", None)}  # ttyS: a serial class the unit does not allow
+
+
+def registered_classes() -> set[str]:
+    text = Path("/proc/devices").read_text().split("Block devices:")[0]
+    return {line.split()[1] for line in text.splitlines()[1:] if len(line.split()) == 2}
+
+
+def test_sandbox_dynamic_user_reads_config_writes_state_and_opens_only_its_devices(service):
+    for path, (major, minor, group, _) in STAND_INS.items():
+        service.run(f"rm -f {path}; mknod -m 0660 {path} c {major} {minor} && chgrp {group} {path}", check=True)
+    service.run("cat > /usr/local/lib/rovi-probe.py && mkdir -p -m 1777 /srv/open", input=PROBE, check=True)
+    dropin = "/run/systemd/system/rovi.service.d/probe.conf"
+    service.run(f"mkdir -p {Path(dropin).parent} && printf '[Service]\\nExecStartPre=/usr/bin/python3 "
+                f"/usr/local/lib/rovi-probe.py {' '.join(STAND_INS)}\\n' > {dropin} && systemctl daemon-reload",
+                check=True)
+    try:
+        since = cursor(service)
+        assert service.run(["systemctl", "restart", "rovi"], timeout=90).returncode == 0
+        lines = [m for m in messages(journal(service, since)) if m.startswith("ROVI_PROBE ")]
+        assert lines, messages(journal(service, since))
+        probe = json.loads(lines[-1].split(" ", 1)[1])
+    finally:
+        service.run(f"rm -f {dropin} && systemctl daemon-reload")
+    groups = {service.run(["getent", "group", g]).stdout.split(":")[2] for g in ("video", "dialout", "i2c")}
+    assert probe["uid"] != 0 and groups <= {str(g) for g in probe["groups"]}
+    assert probe["read_config"] == "ok" and probe["write_state"] == "ok"
+    assert probe["write_system"] == "EROFS"  # ProtectSystem=strict: even a world-writable folder
+    assert probe["write_home"] in ("EACCES", "ENOENT", "EROFS")
+    devices = probe["devices"]
+    FIGURES["device_probe"] = json.dumps(devices)
+    loaded = registered_classes()
+    FIGURES["device_classes_registered"] = " ".join(c for *_, c in STAND_INS.values() if c in loaded) or "none"
+    assert devices["/dev/ttyS3"] == "EPERM", devices  # DevicePolicy=closed is enforced
+    for path, (*_, device_class) in STAND_INS.items():
+        if device_class is not None:
+            expected = ("ENXIO", "ENODEV") if device_class in loaded else ("EPERM",)
+            assert devices[path] in expected, (path, device_class, devices)
+
+
+def test_security_exposure_of_the_live_unit_is_at_most_2(service):
+    run = service.run(["systemd-analyze", "security", "rovi"])
+    match = re.search(r"Overall exposure level for rovi.service: ([0-9.]+)", run.stdout)
+    assert match, run.output
+    FIGURES["exposure"] = float(match.group(1))
+    assert float(match.group(1)) <= 2.0, run.stdout
+
+
+def test_stop_sends_stop_and_exits_0_within_timeout_stop_sec(service, emulator):
+    moving = wait_for(lambda: any(emulator.ask(cmd="state")["motors"]), 10)
+    assert moving, "the motors never ran, so their stop would prove nothing"
+    since = cursor(service)
+    started = time.monotonic()
+    assert service.run(["systemctl", "stop", "rovi"], timeout=60).returncode == 0
+    took = time.monotonic() - started
+    FIGURES["stop_s"] = round(took, 2)
+    assert took < seconds(service, "TimeoutStopUSec")
+    s = show(service, "ActiveState", "Result", "ExecMainStatus", "ExecMainCode")
+    assert (s["ActiveState"], s["Result"], s["ExecMainStatus"]) == ("inactive", "success", "0"), s
+    assert any(m.endswith("STOP acked, camera closed") for m in messages(journal(service, since)))
+    state = emulator.ask(cmd="state")
+    assert state["motors"] == [0] * len(state["motors"])
+    received = [r["name"] for r in emulator.ask(cmd="log", last=50)["received"]]
+    assert "Stop" in received or "STOP" in received, received
+
+
+# ----------------------------------------------------------------------------------------- watchdog
+
+def test_watchdog_kills_a_stopped_daemon_and_systemd_restarts_it(service):
+    before = show(service, "MainPID", "NRestarts")
+    since = cursor(service)
+    stopped = time.monotonic()
+    service.run(f"kill -STOP {before['MainPID']}", check=True)
+    bound = seconds(service, "WatchdogUSec") + seconds(service, "RestartUSec") + 2
+    new_pid = wait_for(lambda: show(service, "MainPID")["MainPID"] not in ("0", before["MainPID"]), bound + 30)
+    FIGURES["watchdog_restart_s"] = round(time.monotonic() - stopped, 2)
+    assert new_pid and time.monotonic() - stopped <= bound, FIGURES
+    wait_for(lambda: restarted_from(service, before["MainPID"]), 30)
+    FIGURES["watchdog_restart_to_ready_s"] = round(time.monotonic() - stopped, 2)
+    assert restarted_from(service, before["MainPID"])
+    assert int(show(service, "NRestarts")["NRestarts"]) == int(before["NRestarts"]) + 1
+    assert any("Failed with result 'watchdog'" in m for m in messages(journal(service, since)))
+
+
+def test_a_camera_read_that_never_returns_stops_the_watchdog_and_systemd_restarts_it(container, emulator):
+    """A frame source that hangs without an error (a wedged V4L2 read): a FIFO with no writer,
+    named like an image, blocks the capture thread's open for good while the process runs on."""
+    ok, png = cv2.imencode(".png", np.full((240, 320, 3), 90, np.uint8))
+    container.run("mkdir -p /etc/rovi/frames && base64 -d > /etc/rovi/frames/a.png",
+                  input=base64.b64encode(png.tobytes()).decode(), check=True)
+    start_with(container, IMAGES_CONFIG)
+    before = show(container, "MainPID", "NRestarts")
+    since = cursor(container)
+    container.run("mkfifo -m 0644 /etc/rovi/frames/b.png", check=True)
+    wedged = time.monotonic()
+    try:
+        bound = 10 + seconds(container, "WatchdogUSec") + seconds(container, "RestartUSec") + 2
+        assert wait_for(lambda: restarted_from(container, before["MainPID"]), bound + 20, poll=0.3)
+        FIGURES["wedged_camera_restart_s"] = round(time.monotonic() - wedged, 2)
+    finally:
+        container.run("rm -f /etc/rovi/frames/b.png")
+    entries = journal(container, since)
+    stalled = [e for e in entries if e.get("ROVI_EVENT") == "camera_stalled"]
+    assert stalled and stalled[0]["PRIORITY"] == "3" and stalled[0]["_PID"] == before["MainPID"]
+    assert any("Failed with result 'watchdog'" in m for m in messages(entries))
+    assert int(show(container, "NRestarts")["NRestarts"]) >= int(before["NRestarts"]) + 1
+
+
+# ------------------------------------------------------------------------------------ exit statuses
+
+def test_a_fatal_error_exits_1_and_systemd_restarts_it(container, emulator):
+    fatal = SERVICE_CONFIG.replace(f"port: {LINK}", "port: /dev/ttyACM9")  # the board unplugged
+    since = cursor(container)
+    start_with(container, fatal, expect_ok=False)
+    try:
+        restarted = wait_for(lambda: int(show(container, "NRestarts")["NRestarts"]) >= 1, 30, poll=0.3)
+    finally:
+        container.run(["systemctl", "stop", "rovi"], timeout=60)
+    text = messages(journal(container, since))
+    assert restarted and any("Main process exited, code=exited, status=1/FAILURE" in m for m in text), text
+    assert any("/dev/ttyACM9" in m for m in text)
+
+
+def test_a_bad_config_exits_2_with_file_and_line_and_is_not_restarted(container, emulator):
+    since = cursor(container)
+    _, result = start_with(container, BAD_CONFIG, expect_ok=False)
+    assert result.returncode != 0
+    time.sleep(2 * seconds(container, "RestartUSec") + 1)  # two restart periods: none may come
+    s = show(container, "ActiveState", "Result", "ExecMainStatus", "NRestarts")
+    assert (s["ActiveState"], s["ExecMainStatus"], s["NRestarts"]) == ("failed", "2", "0"), s
+    text = messages(journal(container, since))
+    assert any(re.search(r"/etc/rovi/rovi\.yaml:\d+: bogus: unknown section", m) for m in text), text
