@@ -41,7 +41,7 @@ pytestmark = pytest.mark.skipif(simavr.unavailable_reason() is not None, reason=
 BUDGET_S = 35.0  # generation time; start-up of simavr (~5 s here) and the last case come on top
 MAX_EXAMPLES = 60
 # A step waits for the answers themselves, not a fixed time (simavr under load is slow to answer).
-LINK_TIMEOUT_MS = 100
+LINK_TIMEOUT_MS = 200  # on the shared clock; a step's own waits stay well below it
 ANSWER_TIMEOUT_S = 2.0
 SPEED_TOL = 50 + 0.06 * 600  # ticks/s
 HOLD_S = 0.3
@@ -292,6 +292,12 @@ class Runner:
     def drive(self, pwm: int) -> dict:
         """Hold a PWM for HOLD_S of board time from when the board executed it (the first ENCODERS
         whose cumulative seq acks the first SET_MOTORS); each board's ENCODERS ticks/s at the end."""
+        # The speed sample period is SET_PID's: at 5 ms one count is 200 ticks/s, at 100 ms the sample
+        # lags by 100 ms. Compare at the default period.
+        self.send_all(self.frame(m.SetPid(kp_milli=m.PID_DEFAULT_KP_MILLI, ki_milli=m.PID_DEFAULT_KI_MILLI,
+                                          kd_milli=m.PID_DEFAULT_KD_MILLI, period_ms=m.PID_DEFAULT_PERIOD_MS),
+                                 self.seq))
+        self.seq += 1
         marks = [b.mark() for b in self.boards]
         first = self.seq & 0xFF
         give_up = time.monotonic() + 20 * HOLD_S
@@ -404,6 +410,7 @@ def test_emulator_and_firmware_agree(boards):
             befores = [b.last_status() for b in boards]
             if step[0] == "drive":
                 got = runner.drive(step[1])
+                runner.answers(marks, [(runner.seq - 1) & 0xFF])  # the last refresh counted on both
                 a, s = got.get("emulator"), got.get("simavr")
                 if a is None or s is None or abs(a - s) > SPEED_TOL:
                     disagreements.append((sequence, step, f"ticks/s emulator {a} simavr {s} (tol {SPEED_TOL})"))
