@@ -43,7 +43,7 @@ constants:
   PID_DEFAULT_KI_MILLI: {value: 2000, doc: "wheel PID ki until SET_PID (PWM per tick, 1/1000)"}
   PID_DEFAULT_KD_MILLI: {value: 0, doc: "wheel PID kd until SET_PID (PWM per tick/s², 1/1000)"}
   PID_DEFAULT_PERIOD_MS: {value: 20, doc: "wheel PID and speed-sample period until SET_PID"}
-  PID_D_FILTER_MS: {value: 100, doc: "time constant of the first-order low-pass on the wheel PID's derivative (of the measured speed)"}
+  PID_D_FILTER_MS: {value: 200, doc: "time constant of the first-order low-pass on the wheel PID's derivative (of the measured speed)"}
 
 # ACK result codes: the outcome of the command the ACK names.
 results:

@@ -8,7 +8,7 @@
 namespace rovi {
 
 constexpr uint8_t PROTOCOL_VERSION = 1;
-constexpr uint32_t SCHEMA_HASH = 0x2ED6F95AUL;
+constexpr uint32_t SCHEMA_HASH = 0xB6B03E27UL;
 
 constexpr uint16_t MAX_PAYLOAD = 58;  // largest payload in bytes; id+seq+payload+crc fits 62, wire frame 64
 constexpr uint16_t MAX_FRAME = 62;  // decoded frame bytes: id, seq, payload, crc16
@@ -39,7 +39,7 @@ constexpr uint16_t PID_DEFAULT_KP_MILLI = 200;  // wheel PID kp until SET_PID (P
 constexpr uint16_t PID_DEFAULT_KI_MILLI = 2000;  // wheel PID ki until SET_PID (PWM per tick, 1/1000)
 constexpr uint16_t PID_DEFAULT_KD_MILLI = 0;  // wheel PID kd until SET_PID (PWM per tick/s², 1/1000)
 constexpr uint16_t PID_DEFAULT_PERIOD_MS = 20;  // wheel PID and speed-sample period until SET_PID
-constexpr uint16_t PID_D_FILTER_MS = 100;  // time constant of the first-order low-pass on the wheel PID's derivative (of the measured speed)
+constexpr uint16_t PID_D_FILTER_MS = 200;  // time constant of the first-order low-pass on the wheel PID's derivative (of the measured speed)
 
 namespace Result {
 constexpr uint8_t OK = 0;  // ok
