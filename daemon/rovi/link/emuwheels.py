@@ -77,9 +77,10 @@ class Wheel:
         self.speed += (target - self.speed) * (1.0 - math.exp(-dt / MOTOR_TAU_S))
         self.position += self.speed * dt
 
-    def sample(self, dt: float) -> None:
-        """encoders_measure: count difference over dt, truncated into int16."""
-        count = self.count
+    def sample(self, dt: float, lag: float = 0.0) -> None:
+        """encoders_measure: count difference over dt, truncated into int16; the count as it was
+        `lag` seconds ago (the firmware samples within microseconds of its grid, this loop ~1 ms late)."""
+        count = math.floor(self.position - self.speed * lag - self.offset)
         if dt > 0:
             self.measured = int(max(-32768.0, min(32767.0, (count - self.last_count) / dt)))
         self.last_count = count
@@ -136,13 +137,14 @@ class Motors:
         """motors_update: at the period, sample every encoder and run the PID in TICKS mode."""
         if now < self._next:
             return
+        due = self._next
         self._next += self.gains.period_s
-        if now >= self._next:
-            self._next = now + self.gains.period_s
-        dt = now - self._last_sample if self._last_sample is not None else 0.0
-        self._last_sample = now
+        if now >= self._next:  # a stall: skip ahead and sample now
+            self._next, due = now + self.gains.period_s, now
+        dt = due - self._last_sample if self._last_sample is not None else 0.0
+        self._last_sample = due
         for w in self.wheels:
-            w.sample(dt)
+            w.sample(dt, now - due)
         if self.mode != m.MotorMode.TICKS or dt <= 0:
             return
         for w in self.wheels:
