@@ -188,10 +188,16 @@ def tree_copy(dest: Path) -> Path:
     return dest
 
 
-def _die_with_parent() -> None:
-    """In the nspawn child before exec: SIGTERM (an orderly power-off) when the test process dies,
-    even by SIGKILL or a timeout that skips its teardown."""
-    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+def _die_with_parent(sig: int = signal.SIGTERM) -> None:
+    """In a child before exec: ``sig`` when the test process dies, even by SIGKILL or a timeout that
+    skips its teardown (nspawn: SIGTERM, an orderly power-off)."""
+    ctypes.CDLL(None, use_errno=True).prctl(1, sig)  # PR_SET_PDEATHSIG
+
+
+def _kill_with_parent() -> None:
+    """nsenter: SIGKILL, so an orphan cannot linger stopped with its command's zombie, which would
+    hold the container's power-off until its timeout."""
+    _die_with_parent(signal.SIGKILL)
 
 
 @dataclass
@@ -215,6 +221,7 @@ class Container:
     proc: subprocess.Popen | None = None
     leader: int = 0
     log: Path | None = None
+    _manager: Path | None = None
 
     def boot(self, timeout: float = 60) -> None:
         self.log = Path(tempfile.mkstemp(prefix="rovi-nspawn-", suffix=".log")[1])
@@ -226,6 +233,12 @@ class Container:
                f"--machine=rovi-test-{os.getpid()}"]
         cmd += [f"--bind={host}:{inside}" for host, inside in self.binds.items()]
         cmd += [f"--bind-ro={host}:{inside}" for host, inside in self.ro_binds.items()]
+        # Power-off waits DefaultTimeoutStopSec for processes it cannot stop (one nsenter started
+        # in a test killed mid-way): 10 s, not 90, bounds the teardown even then.
+        manager = self._manager = Path(tempfile.mkstemp(prefix="rovi-nspawn-", suffix=".conf")[1])
+        manager.write_text("[Manager]\nDefaultTimeoutStopSec=10s\n")
+        manager.chmod(0o644)
+        cmd.append(f"--bind-ro={manager}:/etc/systemd/system.conf.d/rovi-test.conf")
         with open(self.log, "wb") as out:
             self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
                                          start_new_session=True, preexec_fn=_die_with_parent,
@@ -283,7 +296,8 @@ class Container:
     def spawn(self, cmd: list[str] | str, env: dict | None = None) -> subprocess.Popen:
         """A long-running process inside, with pipes; stop it with ``kill_spawned``."""
         return subprocess.Popen(self._argv(cmd, env), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True, bufsize=1, start_new_session=True)
+                                stderr=subprocess.PIPE, text=True, bufsize=1, start_new_session=True,
+                                preexec_fn=_kill_with_parent)
 
     @staticmethod
     def kill_spawned(proc: subprocess.Popen, timeout: float = 10) -> None:
@@ -298,7 +312,8 @@ class Container:
 
     def run(self, cmd: list[str] | str, timeout: float = 120, check: bool = False, env: dict | None = None,
             input: str | None = None) -> Result:
-        run = subprocess.run(self._argv(cmd, env), capture_output=True, text=True, timeout=timeout, input=input)
+        run = subprocess.run(self._argv(cmd, env), capture_output=True, text=True, timeout=timeout, input=input,
+                             preexec_fn=_kill_with_parent)
         argv = cmd
         result = Result(run.returncode, run.stdout, run.stderr)
         if check and run.returncode != 0:
@@ -307,14 +322,19 @@ class Container:
 
     def stop(self, timeout: float = 20) -> None:
         """Power off (nspawn turns SIGTERM into an orderly shutdown), then kill what is left."""
-        if self.proc is None or self.proc.poll() is not None:
-            return
-        self.proc.send_signal(signal.SIGTERM)
         try:
-            self.proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait(10)
+            if self.proc is None or self.proc.poll() is not None:
+                return
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(10)
+        finally:
+            for path in (self.log, self._manager):
+                if path is not None:
+                    path.unlink(missing_ok=True)
 
 
 if __name__ == "__main__":
