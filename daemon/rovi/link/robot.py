@@ -179,7 +179,7 @@ class Robot:
 
     def _send(self, msg) -> int | None:
         _check_limits(msg)
-        if isinstance(msg, (m.Buzzer, m.SetRgb, m.SetServos, m.SonarRgb)):
+        if msg.ID in m.ACTUATION:  # the spec's set; set_motors checks before it builds its message
             self._refuse_in_shutdown()
         return self.session.send(msg)
 
