@@ -104,7 +104,7 @@ def installed(container):
     """``make install``: first with a config ``rovi check`` rejects, then twice for real, the second
     time over a config the user edited. Returns the three results, for the tests to judge."""
     env = {"PIP_NO_INDEX": "1"}  # the root's wheelhouse has every dependency: no download per run
-    container.run(f"cat > /src/bad.yaml", input=BAD_CONFIG, check=True)
+    container.run("cat > /src/bad.yaml", input=BAD_CONFIG, check=True)
     refused = container.run("make -C /src install CONFIG=/src/bad.yaml", env=env, timeout=600)
     refused_left = container.run(f"test -e {CONFIG}").returncode == 0
     first = container.run("make -C /src install", env=env, timeout=600)
@@ -162,12 +162,18 @@ def cursor(box) -> str:
     return match.group(1) if match else ""
 
 
-def journal(box, after: str, *matches: str) -> list[dict]:
-    """Entries of the rovi unit (its own and systemd's about it) after ``after``, oldest first."""
+def journal(box, after: str) -> list[dict]:
+    """Entries of the rovi unit (its own and systemd's about it) after ``after``, oldest first.
+    Filtered here, not by a journalctl field match: combined with --after-cursor (systemd 252) that
+    returned nothing for a one-off event (camera_lost) that the same query without the match lists."""
     box.run(["journalctl", "--sync"])
     argv = ["journalctl", "-o", "json", "--no-pager", "-u", "rovi"] + (["--after-cursor", after] if after else [])
-    out = box.run(argv + list(matches)).stdout
+    out = box.run(argv).stdout
     return [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+
+
+def events(entries: list[dict], name: str) -> list[dict]:
+    return [e for e in entries if e.get("ROVI_EVENT") == name]
 
 
 def messages(entries: list[dict]) -> list[str]:
@@ -227,7 +233,7 @@ def test_make_install_needs_no_test_toolchain_and_says_udevadm_is_missing(contai
     assert "udevadm not found" in first.stdout and "not loaded" in first.stdout
     for tool in ("avr-gcc", "simavr", "clang", "udevadm"):
         assert container.run(["sh", "-c", f"command -v {tool}"]).returncode != 0, f"{tool} in the container"
-    assert container.run(["cmp", "/src/examples/turbopi.yaml", CONFIG]).returncode != 0  # user edited it
+    assert "keeping the existing" not in first.stdout  # it installed examples/turbopi.yaml
     assert container.run(["cmp", "/src/systemd/rovi.service", "/etc/systemd/system/rovi.service"]).returncode == 0
     assert container.run(["test", "-f", "/etc/udev/rules.d/99-rovi.rules"]).returncode == 0
     assert container.run(["getent", "group", "i2c"]).returncode == 0
@@ -239,8 +245,7 @@ def test_make_install_twice_keeps_the_existing_config(container, installed):
     assert second.returncode == 0, second.output[-4000:]
     assert "keeping the existing /etc/rovi/rovi.yaml" in second.stdout
     assert read(container, CONFIG) == (ROOT / "examples/turbopi.yaml").read_text() + "# edited by the user\n"
-    version = container.run(["/usr/local/bin/rovi", "--help"])
-    assert version.returncode == 0
+    assert container.run(["/usr/local/bin/rovi", "check", "-c", CONFIG]).returncode == 0
 
 
 def test_make_install_refuses_to_go_on_over_an_existing_config_that_is_broken(container, installed):
@@ -274,15 +279,14 @@ def test_start_reaches_ready_with_fps_and_link_in_status(container, emulator):
 
 def test_journal_carries_the_rovi_fields_and_maps_levels_to_priorities(service):
     since = cursor(service)
-    wait_for(lambda: journal(service, since, "ROVI_EVENT=stats"), 10)
-    stats = journal(service, since, "ROVI_EVENT=stats")
+    stats = wait_for(lambda: events(journal(service, since), "stats"), 10)
     assert stats, "no stats line in the journal"
     last = stats[-1]
     assert float(last["ROVI_FPS"]) > 1.0 and float(last["ROVI_LATENCY_P99_MS"]) > 0.0
     assert last["ROVI_LINK"] == "up" and last["PRIORITY"] == "6" and last["SYSLOG_IDENTIFIER"] == "rovi"
-    ready = journal(service, "", "ROVI_EVENT=ready")
+    ready = events(journal(service, ""), "ready")
     assert ready and ready[-1]["PRIORITY"] == "6"
-    link_up = journal(service, "", "ROVI_EVENT=link_up")
+    link_up = events(journal(service, ""), "link_up")
     assert link_up and link_up[-1]["ROVI_LINK"] == "up"
 
 
@@ -395,9 +399,7 @@ def test_watchdog_kills_a_stopped_daemon_and_systemd_restarts_it(service):
 def test_a_camera_read_that_never_returns_stops_the_watchdog_and_systemd_restarts_it(container, emulator):
     """A frame source that hangs without an error (a wedged V4L2 read): a FIFO with no writer,
     named like an image, blocks the capture thread's open for good while the process runs on."""
-    ok, png = cv2.imencode(".png", np.full((240, 320, 3), 90, np.uint8))
-    container.run("mkdir -p /etc/rovi/frames && base64 -d > /etc/rovi/frames/a.png",
-                  input=base64.b64encode(png.tobytes()).decode(), check=True)
+    write_frames(container)
     start_with(container, IMAGES_CONFIG)
     before = show(container, "MainPID", "NRestarts")
     since = cursor(container)
@@ -410,10 +412,29 @@ def test_a_camera_read_that_never_returns_stops_the_watchdog_and_systemd_restart
     finally:
         container.run("rm -f /etc/rovi/frames/b.png")
     entries = journal(container, since)
-    stalled = [e for e in entries if e.get("ROVI_EVENT") == "camera_stalled"]
+    stalled = events(entries, "camera_stalled")
     assert stalled and stalled[0]["PRIORITY"] == "3" and stalled[0]["_PID"] == before["MainPID"]
     assert any("Failed with result 'watchdog'" in m for m in messages(entries))
     assert int(show(container, "NRestarts")["NRestarts"]) >= int(before["NRestarts"]) + 1
+
+
+def test_a_camera_that_goes_away_is_a_warning_and_a_degraded_status(container, emulator):
+    """Known lost and being reopened: by design (rovi.service.watch) the pings go on, so this
+    checks the WARNING priority and STATUS=, not a restart."""
+    write_frames(container)
+    start_with(container, IMAGES_CONFIG)
+    since = cursor(container)
+    container.run("rm -rf /etc/rovi/frames", check=True)
+    lost = wait_for(lambda: events(journal(container, since), "camera_lost"), 10)
+    assert lost and lost[0]["PRIORITY"] == "4", messages(journal(container, since))[-10:]
+    status = wait_for(lambda: show(container, "StatusText")["StatusText"].startswith("degraded (camera lost)"), 5)
+    assert status, show(container, "StatusText")
+
+
+def write_frames(box) -> None:
+    ok, png = cv2.imencode(".png", np.full((240, 320, 3), 90, np.uint8))
+    box.run("mkdir -p /etc/rovi/frames && base64 -d > /etc/rovi/frames/a.png",
+            input=base64.b64encode(png.tobytes()).decode(), check=True)
 
 
 # ------------------------------------------------------------------------------------ exit statuses
