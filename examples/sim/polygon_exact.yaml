@@ -1,5 +1,6 @@
 # polygon with the world's noise off (no wheel noise, no slip): examples/scenarios/polygon_exact.yaml
-# holds every vertex to 2 cm. Otherwise the same robot and behaviour as examples/sim/polygon.yaml.
+# holds every vertex to 2 cm. The same robot and behaviour as examples/sim/polygon.yaml, but only the
+# triangle and the square: the firmware in simavr is the slow backend, and the emulator drives all four.
 camera:
   source: world
   width: 320
@@ -15,7 +16,7 @@ world:
 behaviours:
   polygon:
     first_sides: 3
-    last_sides: 6
+    last_sides: 4
     diameter_m: 1.0
     speed_mps: 0.2
 
