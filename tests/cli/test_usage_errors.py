@@ -34,6 +34,10 @@ def rovi(capsys):
     ["world", "run", "demo", "--seeds", "0"],   # ran nothing and judged it
     ["world", "tune", "--step-deg", "4000"],
     ["emulate", "--seed", "x"],
+    ["ctl", "--timeout", "nan", "status"],
+    ["ctl", "lease", "inf"],
+    ["ctl", "enable", "track", "--hold", "-1"],
+    ["ctl", "thresholds", "pick", "-3", "4"],
 ], ids=lambda a: " ".join(a))
 def test_bad_numbers_and_flags_exit_two_before_running(rovi, argv):
     result = rovi(*argv)

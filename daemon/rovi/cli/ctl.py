@@ -18,6 +18,8 @@ from pathlib import Path
 
 import yaml
 
+from rovi.cli.common import number
+
 DEFAULT_SOCKET = "/run/rovi/control.sock"
 
 
@@ -48,12 +50,17 @@ def _assignment(text: str) -> tuple[str, object]:
         raise argparse.ArgumentTypeError(f"{key}: {value!r} is not a YAML value") from None
 
 
+# NaN, infinity and negatives are refused where they are parsed (docs/cli.md).
+SECONDS = number(float, 0, 3600, lo_open=True)
+PIXEL = number(int, 0)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("ctl", help="operate a running daemon: status, behaviours, e-stop, thresholds, watch",
                             description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--socket", help=f"control socket (default: $ROVI_CONTROL_SOCKET, else {DEFAULT_SOCKET})")
     parser.add_argument("--client", default=None, help="your name in the daemon's log (default: ctl-$USER)")
-    parser.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for an answer (default 10)")
+    parser.add_argument("--timeout", type=SECONDS, default=10.0, help="seconds to wait for an answer (default 10)")
     cmds = parser.add_subparsers(dest="ctl", metavar="ACTION", required=True)
 
     def cmd(name, help_text, op, **build):
@@ -68,7 +75,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         if name == "enable":
             hold = p.add_mutually_exclusive_group()
             hold.add_argument("--lease", help="lease id: the behaviour stops when the lease's heartbeats stop")
-            hold.add_argument("--hold", type=float, metavar="SECONDS",
+            hold.add_argument("--hold", type=SECONDS, metavar="SECONDS",
                               help="take a lease and heartbeat it until this command ends (Ctrl-C, a lost "
                                    "ssh session): then the behaviour stops within SECONDS")
     p = cmd("set", "set a behaviour's parameters (checked like the config)", "set")
@@ -79,13 +86,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = cmd("run", "running on: behaviours drive the motors", "run")
     hold = p.add_mutually_exclusive_group()
     hold.add_argument("--lease", help="lease id: running goes off when the lease's heartbeats stop")
-    hold.add_argument("--hold", type=float, metavar="SECONDS",
+    hold.add_argument("--hold", type=SECONDS, metavar="SECONDS",
                       help="take a lease and heartbeat it until this command ends: then running goes off")
     cmd("stop", "running off: motors stopped until run", "run")
     cmd("estop", "emergency stop: STOP now, latched until resume", "estop")
     cmd("resume", "clear a latched e-stop", "resume")
     p = cmd("lease", "ask for a heartbeat lease (prints its id)", "lease")
-    p.add_argument("seconds", type=float, nargs="?", default=2.0)
+    p.add_argument("seconds", type=SECONDS, nargs="?", default=2.0)
     for name in ("heartbeat", "release"):
         p = cmd(name, f"{name} a lease", name)
         p.add_argument("lease")
@@ -108,15 +115,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     t = tcmds.add_parser("save", help="write the file atomically (the old one kept as .bak)")
     t.set_defaults(op="thresholds.save")
     t = tcmds.add_parser("pick", help="a range around the colour at pixel X Y of the live frame")
-    t.add_argument("x", type=int)
-    t.add_argument("y", type=int)
-    t.add_argument("--margin", type=int, default=20)
+    t.add_argument("x", type=PIXEL)
+    t.add_argument("y", type=PIXEL)
+    t.add_argument("--margin", type=number(int, 0, 255), default=20)
     t.set_defaults(op="thresholds.pick")
     t = tcmds.add_parser("auto", help="a range from a rectangle of the live frame, with its separation")
-    t.add_argument("rect", type=int, nargs=4, metavar=("X", "Y", "W", "H"))
+    t.add_argument("rect", type=PIXEL, nargs=4, metavar=("X", "Y", "W", "H"))
     t.set_defaults(op="thresholds.auto")
     p = cmd("watch", "stream detections and decisions as JSON lines", "watch")
-    p.add_argument("--count", type=int, default=0, help="stop after this many lines (default: never)")
+    p.add_argument("--count", type=number(int, 0), default=0, help="stop after this many lines (default: never)")
     p = cmd("call", "send one raw JSON request, e.g. '{\"op\": \"status\"}'", "call")
     p.add_argument("request")
 
