@@ -53,7 +53,6 @@ class FrameDecoder {
     memset(&stats, 0, sizeof(stats));
   }
   FrameResult feed(uint8_t byte);
-  void reset() { n_ = 0; overflow_ = false; }
 
   // The last good frame; valid until the next call of feed(). id is also set for rejected
   // blocks that got as far as the id check.

@@ -414,4 +414,3 @@ void link_loop_time(uint32_t us) {
 }
 
 const LinkState& link_state() { return st; }
-const FrameStats& link_frame_stats() { return decoder.stats; }

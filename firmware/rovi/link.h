@@ -37,4 +37,3 @@ void link_poll();
 // The loop reports each iteration's duration for STATUS loop_max_us and LOOP_OVERRUN.
 void link_loop_time(uint32_t us);
 const LinkState& link_state();
-const rovi::FrameStats& link_frame_stats();

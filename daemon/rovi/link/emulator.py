@@ -201,9 +201,6 @@ class Emulator:
         with self._lock:
             return [r for r in self.received if r.msg.NAME == name]
 
-    def executed(self, name: str) -> list[Received]:
-        return [r for r in self.received_of(name) if r.result == m.Result.OK]
-
     def wait_for(self, predicate, timeout: float = 2.0, poll: float = 0.005) -> bool:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
@@ -213,16 +210,6 @@ class Emulator:
             time.sleep(poll)
         with self._lock:
             return bool(predicate(self))
-
-    def motors_at(self, t: float) -> tuple[int, ...]:
-        """PWM outputs in effect at host monotonic time t."""
-        with self._lock:
-            current = (0,) * self.motors
-            for stamp, pwm in self.motor_log:
-                if stamp > t:
-                    break
-                current = pwm
-            return current
 
     # ------------------------------------------------------------------ the I/O thread
 

@@ -167,9 +167,6 @@ class Shrunk:
     scale_x: float
     scale_y: float
 
-    def to_full(self, x: float, y: float) -> tuple[float, float]:
-        return x * self.scale_x, y * self.scale_y
-
 
 def processing_size(shape: tuple[int, ...], size: tuple[int, int] | list[int] | None) -> tuple[int, int]:
     """(w, h) to process at: ``size`` if the frame is larger, never an enlargement."""
