@@ -13,7 +13,7 @@ OBJS = $(SRCS:%.c=build/%.o)
 rovi-sim: $(OBJS)
 	$(CC) $(CFLAGS) -o $@ $(OBJS) $(LDLIBS)
 
-build/%.o: %.c build/mega_pins.h sim.h meter.h robot.h sonar.h link.h mega.h ../rovi/board.h | build
+build/%.o: %.c build/mega_pins.h sim.h meter.h robot.h sonar.h link.h mega.h ../rovi/board.h ../rovi/sonar_regs.h | build
 	$(CC) $(CPPFLAGS) $(CFLAGS) -c -o $@ $<
 
 build/mega_pins.h: genpins.py $(ARDUINO_VARIANT) | build
