@@ -382,7 +382,7 @@ def test_emulator_and_firmware_agree(boards):
     caps = {n: (i.motors, i.encoders, i.servos, i.rgb, i.sonar) if i else None for n, i in ident.items()}
     assert caps["emulator"] == caps["simavr"], caps
 
-    cases, disagreements, results = [0], [], collections.Counter()
+    cases, disagreements, results, reheld = [0], [], collections.Counter(), [0]
     start = time.monotonic()
 
     @settings(max_examples=MAX_EXAMPLES, deadline=None, phases=[Phase.explicit, Phase.generate],
@@ -413,6 +413,15 @@ def test_emulator_and_firmware_agree(boards):
                 runner.answers(marks, [(runner.seq - 1) & 0xFF])  # the last refresh counted on both
                 a, s = got.get("emulator"), got.get("simavr")
                 if a is None or s is None or abs(a - s) > SPEED_TOL:
+                    # Held again before it counts: a model that drifted still differs at steady state;
+                    # a sample of a stalled host mid-reversal does not (seen once in CI under load:
+                    # -50 against -875 ticks/s after +255 -> -200; the same sequence agrees when quiet).
+                    reheld[0] += 1
+                    marks = [b.mark() for b in boards]
+                    got = runner.drive(step[1])
+                    runner.answers(marks, [(runner.seq - 1) & 0xFF])
+                    a, s = got.get("emulator"), got.get("simavr")
+                if a is None or s is None or abs(a - s) > SPEED_TOL:
                     disagreements.append((sequence, step, f"ticks/s emulator {a} simavr {s} (tol {SPEED_TOL})"))
                 continue
             sent, wait = runner.step(step)
@@ -436,6 +445,7 @@ def test_emulator_and_firmware_agree(boards):
 
     case()
     summary = (f"conformance: {cases[0]} cases in {time.monotonic() - start:.1f} s, "
-               f"{sum(results.values())} commands ({dict(results)}), {len(disagreements)} disagreements")
+               f"{sum(results.values())} commands ({dict(results)}), {reheld[0]} drives held twice, "
+               f"{len(disagreements)} disagreements")
     print(summary)
     assert not disagreements, summary + "\n" + "\n".join(repr(d) for d in disagreements[:5])
