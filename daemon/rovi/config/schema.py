@@ -49,6 +49,8 @@ class CameraConfig:
     realtime: bool = opt(True, doc="video/images/synthetic: pace frames at fps")
     retry_initial_s: float = opt(0.5, lo=0.05, hi=60.0, doc="first reopen delay after the camera is lost")
     retry_max_s: float = opt(5.0, lo=0.05, hi=600.0, doc="reopen delay doubles up to this")
+    gone_restart_s: float = opt(60.0, lo=0.0, hi=86400.0,
+                                doc="lost this long: watchdog pings stop, systemd restarts rovi (0 = never)")
     synthetic: SceneConfig = opt(factory=SceneConfig)
     calibration: str | None = opt(None, path="file",
                                   doc="ROS camera_info YAML (rovi calibrate): AprilTag pose, world camera")

@@ -197,7 +197,8 @@ class Daemon:
         watchdog = self.notifier.watchdog_s
         period = min(0.5, watchdog / 2 if watchdog else 0.5, cfg.stats.interval_s)
         next_stats = start + cfg.stats.interval_s
-        watch = ProgressWatch(max(STALL_TICKS / cfg.pipeline.tick_hz, 0.5), max(2.0, STALL_TICKS / cfg.camera.fps), start)
+        watch = ProgressWatch(max(STALL_TICKS / cfg.pipeline.tick_hz, 0.5), max(2.0, STALL_TICKS / cfg.camera.fps), start,
+                              gone_s=cfg.camera.gone_restart_s)
         while not self._stop.wait(period):
             now = time.monotonic()
             if duration is not None and now - start >= duration:
@@ -230,6 +231,9 @@ class Daemon:
             with self._lock:
                 self.camera_state = "lost"
             self.slot.set_camera(False)  # the pipeline stops the motors on its next tick
+        elif name == "camera_gone":
+            event(log, name, f"camera lost for over {self.config.camera.gone_restart_s:g} s (camera.gone_restart_s); "
+                  "watchdog pings stop, so systemd restarts rovi", level=logging.ERROR)
         elif name == "camera_resumed":
             with self._lock:
                 self.camera_state = "ok"
