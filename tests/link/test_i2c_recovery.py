@@ -5,23 +5,15 @@ expects; resetting the TWI alone never frees it. The harness's sonar model holds
 SCL edges on the pin, so only a firmware that clocks SCL by hand (the bus clear) gets it back.
 """
 
-import time
 
 import pytest
 
 from rovi.link import messages as m
+from rovi.link.control import wait_until
 from tests.link.conftest import _SIMAVR_MISSING, start_backend
 
 pytestmark = pytest.mark.skipif(_SIMAVR_MISSING is not None, reason=_SIMAVR_MISSING or "")
 
-
-def wait_until(cond, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return cond()
 
 
 @pytest.fixture(scope="module")

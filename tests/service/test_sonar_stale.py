@@ -13,6 +13,7 @@ from rovi.config import load_text
 from rovi.service.daemon import Daemon
 from rovi.service.notify import Notifier
 from rovi.sonar import i2c as i2c_sonar
+from rovi.link.control import wait_until
 from tests.sonar.fakebus import FakeSMBus, FakeSonar
 
 CONFIG = """
@@ -26,14 +27,6 @@ stats: {interval_s: 5}
 logging: {target: stderr}
 """
 
-
-def wait_until(cond, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return cond()
 
 
 @pytest.fixture

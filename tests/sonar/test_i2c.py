@@ -18,6 +18,7 @@ from rovi.sonar import i2c as i2c_sonar
 from rovi.sonar import regs
 from rovi.sonar.i2c import JOIN_S, I2cSonar
 from rovi.sonar.watch import SonarWatch
+from rovi.link.control import wait_until
 from tests.sonar.fakebus import FakeSMBus, FakeSonar
 
 
@@ -40,14 +41,6 @@ def sonar_on(device, clock=None, **kw):
     s.opened = opened
     return s
 
-
-def wait_until(cond, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.005)
-    return cond()
 
 
 def test_the_fake_bus_has_smbus2s_signatures():
@@ -134,14 +127,14 @@ def test_a_device_that_times_out_goes_stale_while_the_call_blocks_then_reports_t
     s = sonar_on(dev, period_ms=20).start()
     try:
         watch = SonarWatch(0.1)
-        assert wait_until(lambda: watch.view(s.sonar, True, time.monotonic()).mm == 1000, 1)
+        assert wait_until(lambda: watch.view(s.sonar, True, time.monotonic()).mm == 1000, 1, poll=0.005)
         dev.mode, dev.delay_s = "timeout", 0.4
         # The poll is stuck in the bus: no new outcome, so the last reading ages out on its own.
-        assert wait_until(lambda: watch.view(s.sonar, True, time.monotonic()).fault.startswith("no new reading"), 0.35)
-        assert wait_until(lambda: s.sonar.msg.status == m.SonarStatus.TIMEOUT, 1)
+        assert wait_until(lambda: watch.view(s.sonar, True, time.monotonic()).fault.startswith("no new reading"), 0.35, poll=0.005)
+        assert wait_until(lambda: s.sonar.msg.status == m.SonarStatus.TIMEOUT, 1, poll=0.005)
         assert "timed out" in watch.view(s.sonar, True, time.monotonic()).fault
         dev.mode = "ok"
-        assert wait_until(lambda: watch.view(s.sonar, True, time.monotonic()).mm == 1000, 1.5)
+        assert wait_until(lambda: watch.view(s.sonar, True, time.monotonic()).mm == 1000, 1.5, poll=0.005)
     finally:
         s.close()
 
