@@ -8,7 +8,9 @@ file opens in the Foxglove app with no plug-in.
 Clock: a message's MCAP ``log_time``/``publish_time`` is the daemon's wall clock in ns, taken as
 ``wall_ns(t)`` = the pipeline's monotonic ``t`` plus the wall-minus-monotonic offset read once when
 the recording starts (so times never jump back with NTP). Bodies carry ``t`` (monotonic seconds,
-what Perception.t is); replay is driven by ``t``.
+what Perception.t is); replay is driven by ``t``. An image and the tick that processed its frame are
+written with the same ``log_time`` (``wall_ns`` of the tick's ``t``): that is how replay pairs them (the
+image body has no seq, and the tick's ``image_recorded`` says whether to look for one).
 """
 
 from __future__ import annotations
@@ -151,6 +153,7 @@ def plain(value: Any) -> Any:
 
 
 def image(jpeg: bytes, ns: int) -> dict[str, Any]:
+    """``ns``: the log_time of the image message, the same as its tick's (replay pairs them by it)."""
     return {"timestamp": stamp(ns), "frame_id": CAMERA_FRAME, "format": "jpeg",
             "data": base64.b64encode(jpeg).decode("ascii")}
 
