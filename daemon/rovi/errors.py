@@ -58,3 +58,7 @@ class ControlError(RoviError, ValueError):
     def __init__(self, message: str, field: str | None = None):
         super().__init__(message)
         self.field = field
+
+
+class RecordError(RoviError, OSError):
+    """A recording cannot be written or read (not an MCAP file, no rovi ticks in it, a full disk)."""
