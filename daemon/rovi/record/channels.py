@@ -34,6 +34,7 @@ LINK_TX, LINK_ACK, LINK_RX, LOG = "/rovi/link/tx", "/rovi/link/ack", "/rovi/link
 CAMERA_FRAME, ODOM_FRAME, BASE_FRAME = "camera", "odom", "base_link"
 MESSAGE_ENCODING, SCHEMA_ENCODING = "json", "jsonschema"
 META_CONFIG, META_FIRMWARE, META_ROVI = "config", "firmware", "rovi"  # MCAP metadata record names
+CONFIG_YAML, CONFIG_PATH = "yaml", "path"  # the config record's keys: the effective YAML, the file it came from
 STAGES = ("wait", "detect", "decide", "send", "total")
 ACK_TIMEOUT = "timeout"
 
