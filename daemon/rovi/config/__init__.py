@@ -16,6 +16,7 @@ from rovi.config.fields import Context, build, is_invalid
 from rovi.config.loader import Source, load_file, parse_text
 from rovi.config.schema import (CameraConfig, ControlConfig, LinkConfig, LoggingConfig, PidConfig, PipelineConfig,
                                 RobotConfig, SonarConfig, StatsConfig, WebConfig)
+from rovi.config.schema import RecordConfig
 from rovi.errors import ConfigError
 
 DEFAULT_PATH = "/etc/rovi/rovi.yaml"
@@ -31,9 +32,10 @@ SECTIONS: dict[str, type] = {
     "sonar": SonarConfig,
     "control": ControlConfig,
     "web": WebConfig,
+    "record": RecordConfig,
 }
 TOP_LEVEL = ("camera", "detectors", "behaviours", "link", "robot", "pid", "logging", "stats", "pipeline", "sonar", "world",
-             "control", "web")
+             "control", "web", "record")
 
 
 @dataclass
@@ -49,6 +51,7 @@ class Config:
     sonar: SonarConfig = field(default_factory=SonarConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
     web: WebConfig = field(default_factory=WebConfig)
+    record: RecordConfig = field(default_factory=RecordConfig)
     world: Any = None  # rovi.world.config.WorldConfig when the config has a world: section
     detectors: list = field(default_factory=list)  # rovi.vision.base.Detector instances, config order
     behaviours: list = field(default_factory=list)  # rovi.motion.behaviour.Behaviour instances, config order

@@ -268,3 +268,29 @@ class WebConfig:
     token_file: str = opt("/var/lib/rovi/web-token", doc="where the generated token is kept (mode 0600)")
     stream_fps: float = opt(10.0, lo=0.5, hi=60.0, doc="cap of the MJPEG streams per viewer")
     jpeg_quality: int = opt(75, lo=10, hi=100)
+
+
+@dataclass
+class RecordConfig:
+    """MCAP recording (docs/record.md): frames, detections, decisions, link traffic, events."""
+
+    enabled: bool = opt(False, doc="off unless enabled (rovi run --record FILE turns it on)")
+    dir: str = opt("/var/lib/rovi/recordings", doc="folder of rovi-YYYYmmdd-HHMMSS.mcap files (made at start)")
+    path: str | None = opt(None, doc="one file instead of dir's timestamped names (what --record sets)")
+    image_fps: float = opt(5.0, lo=0.0, hi=240.0, doc="camera frames recorded per second at most; 0: none")
+    jpeg_quality: int = opt(75, lo=10, hi=100)
+    compression: Literal["zstd", "lz4", "none"] = opt("zstd", doc="of each chunk")
+    flush_s: float = opt(2.0, lo=0.1, hi=60.0, doc="a chunk is written at least this often: a crash loses less")
+    split_mb: float = opt(0.0, lo=0.0, hi=1e6, doc="start the next file (NAME-0002.mcap...) at this size; 0: never")
+    split_s: float = opt(0.0, lo=0.0, hi=86400.0, doc="... or after this many seconds; 0: never")
+    keep_files: int = opt(0, lo=0, hi=1_000_000, doc="delete the oldest recordings beyond this many; 0: all")
+    keep_mb: float = opt(0.0, lo=0.0, hi=1e7, doc="... or beyond this many MB in all; 0: no limit")
+    queue: int = opt(512, lo=16, hi=100_000, doc="items waiting for the writer; when full, new ones are dropped")
+
+    def validate(self, ctx: Context, path: KeyPath) -> None:
+        self.dir = str(ctx.resolve(self.dir))
+        if self.path is not None:
+            if not self.path:
+                ctx.problem(path + ("path",), "must not be empty")
+                return
+            self.path = str(ctx.resolve(self.path))
