@@ -1,0 +1,81 @@
+"""``rovi replay FILE``: re-run a recording's detectors and behaviours and diff the decisions.
+
+Exit 0: every replayed decision is the recorded one. 1: decisions diverged, or the file cannot be
+read (not MCAP, no ticks). 2: usage or config errors (a bad -c file, a recorded config that no
+longer loads here). A truncated recording (the recorder was killed) replays up to its last
+complete chunk with a warning on stderr; that alone does not fail.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "replay", help="re-run a recording's detectors and behaviours and compare the decisions",
+        description="Feeds each recorded tick through the detectors (on the recorded frame), the behaviours and "
+                    "the arbiter, driven by the recorded timestamps, and compares each decision (behaviour, motor "
+                    "values, stop) with the recorded one: the first divergence, how many ticks differ, and which "
+                    "behaviours' proposals changed. Exit 0 when none differ, 1 when some do or the file cannot be "
+                    "read, 2 on a usage or config error.")
+    parser.add_argument("file", help="a recording (rovi run --record, rovi world run --record)")
+    parser.add_argument("-c", "--config", default=None,
+                        help="replay with this config instead of the recorded one (a changed threshold or gain)")
+    parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    parser.add_argument("--export", metavar="DIR",
+                        help="write annotated frames, a video (when OpenCV can write MP4) and a plot to DIR")
+    parser.add_argument("--no-video", action="store_true", help="with --export: frames and plot only")
+    parser.set_defaults(func=_replay)
+
+
+class Progress:
+    """A one-line bar on stderr, only when stderr is a terminal, at most ten redraws a second."""
+
+    def __init__(self, stream=None):
+        self.stream = stream or sys.stderr
+        self.on = self.stream.isatty()
+        self._last = 0.0
+
+    def __call__(self, fraction: float, ticks: int) -> None:
+        now = time.monotonic()
+        if not self.on or now - self._last < 0.1:
+            return
+        self._last = now
+        filled = int(round(30 * min(max(fraction, 0.0), 1.0)))
+        self.stream.write(f"\rreplay [{'#' * filled}{' ' * (30 - filled)}] {fraction:4.0%} {ticks} ticks")
+        self.stream.flush()
+
+    def done(self) -> None:
+        if self.on and self._last:
+            self.stream.write("\r" + " " * 60 + "\r")
+            self.stream.flush()
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from rovi.record.replay import replay, text_report
+    from rovi.service import logs
+
+    logs.setup("ERROR", "stderr")  # the behaviours' own INFO/WARNING lines (report, qr_moves) are the recording's
+    factory = None
+    if args.export:
+        from rovi.record.export import Exporter
+
+        def factory(detectors):
+            return Exporter(args.export, detectors, video=not args.no_video)
+
+    progress = Progress()
+    try:
+        result = replay(args.file, args.config, factory, progress)
+    finally:
+        progress.done()
+    if result.truncated:
+        print(f"rovi replay: warning: {result.truncated}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(result.to_json()))
+    else:
+        print("\n".join(text_report(result)))
+    return 1 if result.diverged else 0

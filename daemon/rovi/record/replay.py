@@ -1,0 +1,320 @@
+"""Replay a recording: re-run the detectors and behaviours on what the robot saw, diff the decisions.
+
+Per recorded tick, in file order, the way ``rovi.service.pipeline.Pipeline.step`` does it:
+
+1. a tick that processed a frame: the detectors run again on the recorded image; when the image was
+   not recorded (``record.image_every``), the tick's recorded detections stand in (counted: a
+   detector with state, a tracker or a vote, then misses that frame as it would not live);
+2. the Perception is the tick's recorded non-vision fields (sonar, pose, link) with the latest frame's
+   detections, fresh when ``t - frame_t <= pipeline.stale_s`` of the config replayed (the recorded
+   ``t`` is the clock: nothing here reads the machine's);
+3. the behaviours propose and the arbiter decides at that ``t`` (a camera loss stops, a camera coming
+   back resets the behaviours, as live); the decision is compared with the recorded one by
+   ``channels.decision_key`` (source, motor values, stop).
+
+Behaviours are deterministic given their Perceptions (tests/record/test_replay_determinism.py holds
+them to it). Detectors are too, given the same frames, except what a JPEG changes: a recorded image
+is not the raw frame the detectors saw live, so ``detections_differ`` counts the frames whose re-run
+detections differ from the recorded ones. The trail detector's clock is the frame's live detect time
+(``frame_t`` + the recorded wait), to the millisecond.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+from rovi.config import Config, load_config, load_text
+from rovi.errors import ConfigError, RecordError
+from rovi.motion.arbiter import Arbiter, Decision
+from rovi.motion.behaviour import Behaviour, Perception, Proposal
+from rovi.motion.kinematics import make_kinematics
+from rovi.record import channels
+from rovi.record.reader import Recording, TickRecord
+from rovi.vision.base import Detection
+from rovi.vision.pool import DetectorPool
+
+log = logging.getLogger("rovi.replay")
+
+
+@dataclass
+class Divergence:
+    index: int
+    t: float  # seconds since the recording's first tick
+    recorded: dict[str, Any]
+    replayed: dict[str, Any]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"index": self.index, "t": round(self.t, 4), "recorded": self.recorded, "replayed": self.replayed}
+
+
+@dataclass
+class BehaviourSummary:
+    """How one behaviour's proposals changed: ``changed`` ticks, the first of them, who won how often."""
+
+    name: str
+    changed: int = 0
+    first: Divergence | None = None
+    won_recorded: int = 0
+    won_replayed: int = 0
+    errors: int = 0
+
+    def to_json(self) -> dict[str, Any]:
+        return {"behaviour": self.name, "changed": self.changed, "first": self.first.to_json() if self.first else None,
+                "won_recorded": self.won_recorded, "won_replayed": self.won_replayed, "errors": self.errors}
+
+
+@dataclass
+class ReplayResult:
+    file: str
+    config: str  # where the replayed config came from: "recorded (PATH)" or the -c file
+    ticks: int = 0
+    frames: int = 0  # ticks that processed a frame
+    frames_rerun: int = 0  # ... whose recorded image the detectors ran on again
+    frames_recorded_detections: int = 0  # ... without an image: the recorded detections stood in
+    detections_differ: int = 0  # re-run frames whose detections differ from the recorded ones
+    camera_lost_ticks: int = 0
+    differing: int = 0
+    first: Divergence | None = None
+    behaviours: list[BehaviourSummary] = field(default_factory=list)
+    recorded_s: float = 0.0  # t of the last tick minus the first
+    wall_s: float = 0.0  # replaying the ticks (reading, decoding, detecting, deciding), not the one-off set-up
+    truncated: str = ""
+    export: dict[str, Any] | None = None
+
+    @property
+    def speed(self) -> float | None:
+        """Recorded seconds replayed per wall second (x real time)."""
+        return self.recorded_s / self.wall_s if self.wall_s > 0 else None
+
+    @property
+    def diverged(self) -> bool:
+        return self.differing > 0
+
+    def to_json(self) -> dict[str, Any]:
+        out = {k: getattr(self, k) for k in ("file", "config", "ticks", "frames", "frames_rerun",
+                                            "frames_recorded_detections", "detections_differ",
+                                            "camera_lost_ticks", "differing")}
+        out["diverged"] = self.diverged
+        out["first_divergence"] = self.first.to_json() if self.first else None
+        out["behaviours"] = [b.to_json() for b in self.behaviours]
+        out["recorded_s"] = round(self.recorded_s, 3)
+        out["wall_s"] = round(self.wall_s, 3)
+        out["speed_x_realtime"] = round(self.speed, 2) if self.speed is not None else None
+        out["truncated"] = self.truncated or None
+        out["export"] = self.export
+        return out
+
+
+def replay_config(recording: Recording, path: str | None) -> tuple[Config, str]:
+    """The config to replay with: ``path`` (-c), else the one recorded. ConfigError when neither works."""
+    if path is not None:
+        return load_config(path), path
+    recorded = recording.config
+    if recorded is None:
+        raise ConfigError(f"{recording.path}:1: config: the recording holds no config; give one with -c")
+    text, source = recorded
+    return load_text(text, source), f"recorded ({source})"
+
+
+def decode_image(data: bytes) -> np.ndarray:
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise RecordError("a recorded image does not decode")
+    return image
+
+
+class Replayer:
+    """The pipeline's decision path, fed from recorded ticks (``step``), with nothing that reads a clock."""
+
+    def __init__(self, config: Config, motor_channels: int = 4):
+        self.config = config
+        self.detectors = list(config.detectors)
+        for det in self.detectors:
+            det.prepare()
+        self.pool = DetectorPool(self.detectors, workers=1)  # inline: same result, no thread hand-offs
+        self.behaviours: list[Behaviour] = list(config.behaviours)
+        for b in self.behaviours:
+            if hasattr(b, "enable_print"):  # report: no JSON lines on stdout during a replay
+                b.printing = False
+        self.arbiter = Arbiter(config.robot, config.pid, motor_channels, make_kinematics(config.robot))
+        self._detect_t = 0.0
+        for det in self.detectors:
+            if callable(getattr(det, "clock", None)):  # trail: stamps its points with the live detect time
+                det.clock = lambda: self._detect_t
+        self._camera_ok = True
+        self._latest: tuple[Detection, ...] | None = None
+        self.errors: dict[str, int] = {}
+
+    def close(self) -> None:
+        self.pool.close()
+
+    def detect(self, image: np.ndarray, body: dict[str, Any]) -> list[Detection]:
+        wait_ms = (body.get("stages_ms") or {}).get("wait")
+        frame_t = body.get("frame_t")
+        self._detect_t = frame_t + wait_ms / 1000 if frame_t is not None and wait_ms is not None else body["t"]
+        return self.pool.run(image).detections
+
+    def step(self, body: dict[str, Any], detections: list[Detection] | None) -> tuple[Decision, list]:
+        """One tick. ``detections``: this tick's frame's (None: no frame this tick, the latest ones hold)."""
+        if detections is not None:
+            self._latest = tuple(detections)
+        t, frame_t, camera_ok = body["t"], body["frame_t"], body["camera_ok"]
+        fresh = bool(camera_ok and self._latest is not None and frame_t is not None
+                     and t - frame_t <= self.config.pipeline.stale_s)
+        perception = dataclasses.replace(channels.tick_perception(body, list(self._latest or ())), vision_ok=fresh,
+                                         detections=self._latest if fresh else ())
+        if camera_ok != self._camera_ok:
+            self._camera_ok = camera_ok
+            for b in self.behaviours:
+                b.reset()
+        if not camera_ok:
+            return self.arbiter.stop_now(), []
+        proposals = [self._propose(b, perception) for b in self.behaviours]
+        return self.arbiter.decide(proposals, t), list(zip((b.name for b in self.behaviours), proposals))
+
+    def _propose(self, behaviour: Behaviour, perception: Perception) -> Proposal | None:
+        try:
+            return behaviour.propose(perception)
+        except Exception:  # as the pipeline does: a broken behaviour says nothing
+            self.errors[behaviour.name] = self.errors.get(behaviour.name, 0) + 1
+            return None
+
+
+def _recorded_detections(body: dict[str, Any]) -> list[Detection]:
+    return [channels.detection_from_json(d) for d in body.get("detections") or ()]
+
+
+def replay(path: str, config_path: str | None = None, exporter_factory: Callable | None = None,
+           progress: Callable[[float, int], None] | None = None) -> ReplayResult:
+    """Replay ``path``; ``exporter_factory(detectors)`` gives an export.Exporter; ``progress(fraction, ticks)``."""
+    recording = Recording(path)
+    config, origin = replay_config(recording, config_path)
+    result = ReplayResult(file=str(path), config=origin)
+    replayer: Replayer | None = None
+    exporter = None
+    summaries: dict[str, BehaviourSummary] = {}
+    first_t: float | None = None
+    start = time.perf_counter()
+    try:
+        for rec in recording.ticks():
+            body = rec.body
+            if replayer is None:
+                setup = time.perf_counter()
+                replayer = Replayer(config, len(body["decision"]["motors"]) or 4)
+                summaries = {b.name: BehaviourSummary(b.name) for b in replayer.behaviours}
+                exporter = exporter_factory(replayer.detectors) if exporter_factory else None
+                start += time.perf_counter() - setup  # the detectors' one-off tables are not replay speed
+            first_t = body["t"] if first_t is None else first_t
+            detections, image = _frame(rec, replayer, result)
+            decision, proposals = replayer.step(body, detections)
+            replayed = channels.decision_body(decision)
+            recorded = body["decision"]
+            diverged = channels.decision_key(replayed) != channels.decision_key(recorded)
+            rel_t = body["t"] - first_t
+            if diverged:
+                result.differing += 1
+                if result.first is None:
+                    result.first = Divergence(rec.index, rel_t, recorded, replayed)
+            if body["camera_ok"]:
+                _compare_proposals(rec.index, rel_t, body, proposals, summaries, recorded, replayed)
+            else:
+                result.camera_lost_ticks += 1
+            if exporter is not None:
+                if image is not None:
+                    exporter.frame(rec.index, image, detections or [])
+                pose = body.get("pose")
+                exporter.tick(rel_t, (pose["x"], pose["y"], pose["theta"]) if pose else None,
+                              _twist(recorded), _twist(replayed), recorded["source"], replayed["source"], diverged)
+            result.ticks += 1
+            result.recorded_s = rel_t
+            if progress is not None:
+                progress(recording.position / max(recording.size, 1), result.ticks)
+    finally:
+        if replayer is not None:
+            replayer.close()
+        result.wall_s = time.perf_counter() - start
+    if result.ticks == 0:
+        raise RecordError(f"{path}: no {channels.TICK} messages: nothing to replay"
+                          + (f" ({recording.truncated})" if recording.truncated else ""))
+    for name, count in (replayer.errors if replayer else {}).items():
+        summaries.setdefault(name, BehaviourSummary(name)).errors = count
+    result.behaviours = list(summaries.values())
+    result.truncated = recording.truncated
+    if exporter is not None:
+        result.export = exporter.close()
+    return result
+
+
+def _frame(rec: TickRecord, replayer: Replayer, result: ReplayResult):
+    """(this tick's detections or None, the decoded image or None)."""
+    body = rec.body
+    if body.get("frame_seq") is None:
+        return None, None
+    result.frames += 1
+    if rec.image is None:
+        result.frames_recorded_detections += 1
+        return _recorded_detections(body), None
+    image = decode_image(rec.image)
+    detections = replayer.detect(image, body)
+    result.frames_rerun += 1
+    if body.get("detections") is not None and [d.to_json() for d in detections] != body["detections"]:
+        result.detections_differ += 1
+    return detections, image
+
+
+def _twist(decision: dict[str, Any]) -> tuple[float, float, float] | None:
+    tw = decision.get("twist")
+    return (tw["vx"], tw["vy"], tw["omega"]) if tw else None
+
+
+def _compare_proposals(index: int, t: float, body: dict, proposals: list, summaries: dict[str, BehaviourSummary],
+                       recorded_decision: dict, replayed_decision: dict) -> None:
+    recorded = {p["behaviour"]: p["proposal"] for p in body.get("proposals") or ()}
+    replayed = {name: channels.plain(p) for name, p in proposals}
+    for name in dict.fromkeys([*replayed, *recorded]):
+        s = summaries.setdefault(name, BehaviourSummary(name))
+        before, after = recorded.get(name), replayed.get(name)
+        if before != after:
+            s.changed += 1
+            if s.first is None:
+                s.first = Divergence(index, t, {"proposal": before}, {"proposal": after})
+        s.won_recorded += recorded_decision["source"] == name
+        s.won_replayed += replayed_decision["source"] == name
+
+
+def text_report(r: ReplayResult) -> list[str]:
+    """The human summary ``rovi replay`` prints."""
+    lines = [f"{r.file}: {r.ticks} ticks, {r.recorded_s:.1f} s recorded, replayed in {r.wall_s:.2f} s"
+             + (f" ({r.speed:.1f}x real time)" if r.speed else "") + f"; config {r.config}"]
+    lines.append(f"  frames: {r.frames} ({r.frames_rerun} re-run on their image, {r.frames_recorded_detections} "
+                 f"without one used the recorded detections; {r.detections_differ} re-run gave other detections)")
+    if r.camera_lost_ticks:
+        lines.append(f"  camera lost on {r.camera_lost_ticks} ticks (stopped, as live)")
+    if r.first is None:
+        lines.append("  decisions: all the same as recorded")
+    else:
+        f = r.first
+        lines.append(f"  decisions: {r.differing} of {r.ticks} ticks differ; first at t={f.t:.3f} s (tick {f.index}): "
+                     f"recorded {_brief(f.recorded)}, replayed {_brief(f.replayed)}")
+    for b in r.behaviours:
+        if b.changed or b.errors or b.won_recorded != b.won_replayed:
+            first = f", first at t={b.first.t:.3f} s (tick {b.first.index})" if b.first else ""
+            lines.append(f"  {b.name}: proposal changed on {b.changed} ticks{first}; drove {b.won_recorded} ticks "
+                         f"recorded, {b.won_replayed} replayed" + (f"; raised on {b.errors}" if b.errors else ""))
+    if r.export:
+        lines.append(f"  export: {r.export['frames']} frames in {r.export['frames_dir']}, plot {r.export['plot']}"
+                     + (f", video {r.export['video']}" if r.export.get("video") else
+                        f" ({r.export.get('video_note', 'no video')})"))
+    return lines
+
+
+def _brief(d: dict[str, Any]) -> str:
+    return f"{d['source']} motors {list(d['motors'])}{' stop' if d['stop'] else ''} ({d.get('reason') or '-'})"

@@ -1,0 +1,148 @@
+"""rovi replay on fixture recordings (tests/record/replay_fixtures.py): diffing, -c, truncation, export, CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import pytest
+
+from rovi.cli import main
+from rovi.record.replay import replay
+
+from .replay_fixtures import config_text, record_run
+
+TICKS = 40
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory) -> tuple[Path, list[dict]]:
+    path = tmp_path_factory.mktemp("rec") / "run.mcap"
+    return path, record_run(path, TICKS, chunk_size=4 * 1024)  # small chunks: a cut file loses little
+
+
+def first_turn(bodies: list[dict]) -> int:
+    """The first tick whose recorded decision turns the wheels: where a changed heading gain shows first."""
+    return next(i for i, b in enumerate(bodies) if any(b["decision"]["motors"]))
+
+
+def test_own_config_replays_the_same_decisions(recorded, capsys):
+    path, bodies = recorded
+    assert main(["replay", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["ticks"] == TICKS and out["frames_rerun"] == TICKS
+    assert out["differing"] == 0 and out["first_divergence"] is None and not out["diverged"]
+    assert out["detections_differ"] == 0
+    assert out["speed_x_realtime"] > 0 and out["truncated"] is None
+    drove = {b["behaviour"]: b["won_replayed"] for b in out["behaviours"]}
+    assert drove == {"sonar_stop": sum(b["decision"]["source"] == "sonar_stop" for b in bodies),
+                     "color_track": sum(b["decision"]["source"] == "color_track" for b in bodies)}
+    assert all(b["changed"] == 0 for b in out["behaviours"])
+
+
+def test_changed_gain_diverges_where_the_robot_first_turns(recorded, tmp_path, capsys):
+    path, bodies = recorded
+    cfg = tmp_path / "stiffer.yaml"
+    cfg.write_text(config_text(kp=3.0))
+    assert main(["replay", str(path), "-c", str(cfg), "--json"]) == 1
+    out = json.loads(capsys.readouterr().out)
+    turn = first_turn(bodies)
+    first = out["first_divergence"]
+    assert first["index"] == turn
+    assert first["recorded"]["motors"] == bodies[turn]["decision"]["motors"]
+    assert abs(first["replayed"]["motors"][0]) > abs(first["recorded"]["motors"][0])  # twice the gain turns harder
+    # every tick color_track drove while off-centre differs; sonar_stop's stops at the end do not
+    track = [b for b in bodies if b["decision"]["source"] == "color_track" and any(b["decision"]["motors"])]
+    assert out["differing"] == len(track)
+    summary = {b["behaviour"]: b for b in out["behaviours"]}
+    assert summary["color_track"]["changed"] >= len(track) and summary["color_track"]["first"]["index"] == turn
+    assert summary["sonar_stop"]["changed"] == 0
+    assert out["config"] == str(cfg)
+
+
+def test_text_report_names_the_first_divergence(recorded, tmp_path, capsys):
+    path, bodies = recorded
+    cfg = tmp_path / "stiffer.yaml"
+    cfg.write_text(config_text(kp=3.0))
+    assert main(["replay", str(path), "-c", str(cfg)]) == 1
+    text = capsys.readouterr().out
+    assert f"(tick {first_turn(bodies)})" in text and "color_track: proposal changed on" in text
+
+
+def test_truncated_file_replays_up_to_its_last_complete_chunk(recorded, tmp_path, capsys):
+    path = tmp_path / "killed.mcap"
+    data = recorded[0].read_bytes()
+    path.write_bytes(data[: int(len(data) * 0.7)])  # no summary, the last chunk cut: what a SIGKILL leaves
+    assert main(["replay", str(path), "--json"]) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert TICKS * 0.5 <= out["ticks"] < TICKS and out["differing"] == 0
+    assert "ends early" in out["truncated"] and "last complete chunk" in out["truncated"]
+    assert "warning:" in captured.err and "ends early" in captured.err
+
+
+def test_frames_without_images_use_the_recorded_detections(tmp_path):
+    path = tmp_path / "sparse.mcap"
+    bodies = record_run(path, 30, frame_every=2, image_every=3)
+    result = replay(str(path))
+    frames = sum(b["frame_seq"] is not None for b in bodies)
+    with_image = sum(b["image_recorded"] for b in bodies)
+    assert result.frames == frames and result.frames_rerun == with_image
+    assert result.frames_recorded_detections == frames - with_image > 0
+    assert result.differing == 0
+
+
+def test_export_writes_frames_video_and_plot(recorded, tmp_path, capsys):
+    path, _ = recorded
+    out_dir = tmp_path / "export"
+    assert main(["replay", str(path), "--export", str(out_dir), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    frames = sorted((out_dir / "frames").glob("*.jpg"))
+    assert len(frames) == TICKS == out["export"]["frames"]
+    frame = cv2.imread(str(frames[0]))
+    assert frame.shape[:2] == (240, 320)
+    plot = cv2.imread(out["export"]["plot"])
+    assert plot is not None and plot.shape[0] > 600 and plot.shape[1] > 800
+    assert (plot < 250).any(axis=2).mean() > 0.02  # lines and labels drawn, not a blank page
+    video = out["export"]["video"]
+    if video is not None:  # OpenCV's MP4 writer worked here
+        cap = cv2.VideoCapture(video)
+        assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == TICKS
+        cap.release()
+    else:
+        assert "video_note" in out["export"]
+
+
+def test_annotated_frame_shows_the_detection(recorded, tmp_path):
+    """The exported frame carries the colour detector's own drawing where the raw frame has none."""
+    from rovi.record.reader import Recording
+    from rovi.record.replay import decode_image
+
+    path, _ = recorded
+    out_dir = tmp_path / "export"
+    replay(str(path), exporter_factory=lambda dets: __import__("rovi.record.export", fromlist=["Exporter"]).Exporter(
+        out_dir, dets, video=False))
+    rec = next(iter(Recording(path).ticks()))
+    raw = decode_image(rec.image)
+    drawn = cv2.imread(str(out_dir / "frames" / "000000.jpg"))
+    assert (cv2.absdiff(raw, drawn).max(axis=2) > 60).sum() > 50
+
+
+def test_unreadable_file_exits_1_with_one_line(tmp_path, capsys):
+    bad = tmp_path / "notes.mcap"
+    bad.write_text("not a recording\n")
+    assert main(["replay", str(bad)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not an MCAP file" in err[0]
+    assert main(["replay", str(tmp_path / "missing.mcap")]) == 1
+    assert "No such file" in capsys.readouterr().err
+
+
+def test_bad_config_is_a_usage_error(recorded, tmp_path, capsys):
+    path, _ = recorded
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("pid:\n  heading: {kp: -1}\n")
+    assert main(["replay", str(path), "-c", str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert f"{cfg}:2" in err and "kp" in err
