@@ -18,6 +18,7 @@ TARGETS = {
     "world": ("rovi.world.bench", ("frames",)),
     "qr": ("rovi.vision.qr_bench", ()),
     "pid": ("rovi.link.pid_bench", ()),
+    "fleet": ("rovi.control.fleet_bench", ("frames",)),
 }
 MIN_FRAMES = {"pipeline": 1000}  # fewer frames than this give no stable percentile
 

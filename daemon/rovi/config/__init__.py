@@ -16,6 +16,7 @@ from rovi.config.fields import Context, build, is_invalid
 from rovi.config.loader import Source, load_file, parse_text
 from rovi.config.schema import (CameraConfig, ControlConfig, LinkConfig, LoggingConfig, PidConfig, PipelineConfig,
                                 RobotConfig, SonarConfig, StatsConfig, WebConfig)
+from rovi.config.schema import FleetConfig
 from rovi.config.schema import RecordConfig
 from rovi.errors import ConfigError
 
@@ -33,9 +34,10 @@ SECTIONS: dict[str, type] = {
     "control": ControlConfig,
     "web": WebConfig,
     "record": RecordConfig,
+    "fleet": FleetConfig,
 }
 TOP_LEVEL = ("camera", "detectors", "behaviours", "link", "robot", "pid", "logging", "stats", "pipeline", "sonar", "world",
-             "control", "web", "record")
+             "control", "web", "record", "fleet")
 
 
 @dataclass
@@ -52,6 +54,7 @@ class Config:
     control: ControlConfig = field(default_factory=ControlConfig)
     web: WebConfig = field(default_factory=WebConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
+    fleet: FleetConfig = field(default_factory=FleetConfig)
     world: Any = None  # rovi.world.config.WorldConfig when the config has a world: section
     detectors: list = field(default_factory=list)  # rovi.vision.base.Detector instances, config order
     behaviours: list = field(default_factory=list)  # rovi.motion.behaviour.Behaviour instances, config order

@@ -270,6 +270,92 @@ class WebConfig:
     jpeg_quality: int = opt(75, lo=10, hi=100)
 
 
+BROKER_SCHEMES = {"mqtt": 1883, "mqtts": 8883}  # scheme -> default port
+
+
+@dataclass(frozen=True)
+class Broker:
+    """An MQTT broker's address from a ``mqtt://host:port`` or ``mqtts://host:port`` URL."""
+
+    scheme: str
+    host: str
+    port: int
+
+    @property
+    def tls(self) -> bool:
+        return self.scheme == "mqtts"
+
+    def __str__(self) -> str:
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"{self.scheme}://{host}:{self.port}"
+
+
+def parse_broker(url: str) -> Broker:
+    """The broker of ``url``; ValueError says what is wrong (the config and ``rovi fleet`` share it)."""
+    from urllib.parse import urlsplit
+
+    if not isinstance(url, str) or "://" not in url:
+        raise ValueError(f"{url!r:.60} is not a broker URL (mqtt://HOST:PORT or mqtts://HOST:PORT)")
+    try:
+        parts = urlsplit(url)
+        port = parts.port
+    except ValueError as exc:  # a port that is not a number or out of 0..65535
+        raise ValueError(f"{url!r:.60}: {exc}") from None
+    if parts.scheme not in BROKER_SCHEMES:
+        raise ValueError(f"{url!r:.60}: scheme must be mqtt or mqtts, got {parts.scheme!r}")
+    if parts.username is not None or parts.password is not None:
+        raise ValueError(f"{url!r:.60}: no user or password in the URL (use fleet.username and fleet.password_file)")
+    if not parts.hostname:
+        raise ValueError(f"{url!r:.60}: no host")
+    if parts.path not in ("", "/") or parts.query or parts.fragment:
+        raise ValueError(f"{url!r:.60}: a broker URL has no path, query or fragment")
+    if port == 0:
+        raise ValueError(f"{url!r:.60}: port 0 is not a broker's port")
+    return Broker(parts.scheme, parts.hostname, port or BROKER_SCHEMES[parts.scheme])
+
+
+@dataclass
+class FleetConfig:
+    """The classroom fleet over MQTT: status, events and detections out, commands in (docs/fleet.md)."""
+
+    enabled: bool = opt(False, doc="off unless enabled")
+    id: str | None = opt(None, doc="the robot's name in topics rovi/<id>/...; default: the hostname")
+    broker: str = opt("mqtt://127.0.0.1:1883", doc="mqtt://HOST[:PORT] (1883) or mqtts://HOST[:PORT] (8883, TLS)")
+    username: str | None = opt(None, doc="broker login, with password_file")
+    password_file: str | None = opt(None, path="file", doc="file whose first line is the broker password")
+    ca_file: str | None = opt(None, path="file", doc="mqtts: CA certificates (PEM); default: the system's")
+    keepalive_s: int = opt(30, lo=1, hi=3600, doc="MQTT keepalive: the broker says offline after 1.5x this "
+                                                    "without a packet from the robot")
+    status_period_s: float = opt(5.0, lo=0.1, hi=3600.0, doc="rovi/<id>/status (retained) this often")
+    detections: bool = opt(False, doc="publish rovi/<id>/detections")
+    detections_hz: float = opt(2.0, lo=0.1, hi=30.0, doc="at most this many detection messages per second")
+    commands_enabled: bool = opt(False, doc="obey rovi/<id>/cmd (the control core's operations); off: refused")
+    buffer: int = opt(500, lo=10, hi=100_000, doc="outgoing messages held while the broker is away; "
+                                                  "beyond it the oldest are dropped (and counted)")
+    reconnect_min_s: float = opt(0.5, lo=0.1, hi=60.0, doc="first reconnect delay; doubles up to reconnect_max_s")
+    reconnect_max_s: float = opt(30.0, lo=0.1, hi=3600.0)
+
+    def validate(self, ctx: Context, path: KeyPath) -> None:
+        try:
+            broker = parse_broker(self.broker)
+        except ValueError as exc:
+            ctx.problem(path + ("broker",), str(exc))
+            broker = None
+        if self.id is not None and not valid_fleet_id(self.id):
+            ctx.problem(path + ("id",), f"{self.id!r:.40} cannot be an MQTT topic level "
+                                        "(1..64 printable characters, no '/', '+', '#' or spaces)")
+        if self.ca_file is not None and broker is not None and not broker.tls:
+            ctx.problem(path + ("ca_file",), "only used with an mqtts:// broker")
+        if self.password_file is not None and self.username is None:
+            ctx.problem(path + ("password_file",), "needs fleet.username")
+        if self.reconnect_max_s < self.reconnect_min_s:
+            ctx.problem(path + ("reconnect_max_s",), "must be >= reconnect_min_s")
+
+
+def valid_fleet_id(name: str) -> bool:
+    return 0 < len(name) <= 64 and name.isprintable() and not any(c in name for c in "/+# ")
+
+
 @dataclass
 class RecordConfig:
     """MCAP recording (docs/record.md): frames, detections, decisions, link traffic, events."""

@@ -1,7 +1,8 @@
 """Operating a running robot: the control core and its front ends (see docs/control.md).
 
 ``core`` is the one in-process API (status, behaviours, target colour, running, e-stop, leases,
-thresholds); ``unix`` serves it to ``rovi ctl`` over a unix socket; ``web`` is the browser console.
+thresholds); ``unix`` serves it to ``rovi ctl`` over a unix socket; ``web`` is the browser console;
+``mqtt`` is the fleet's (rovi/<id>/... topics on an MQTT broker).
 The daemon calls ``attach`` once its pipeline runs and ``Control.close`` before it stops the motors.
 """
 
@@ -17,11 +18,11 @@ log = logging.getLogger("rovi.control")
 
 
 class Control:
-    def __init__(self, core: ControlCore, socket=None, web=None):
-        self.core, self.socket, self.web = core, socket, web
+    def __init__(self, core: ControlCore, socket=None, web=None, fleet=None):
+        self.core, self.socket, self.web, self.fleet = core, socket, web, fleet
 
     def close(self) -> None:
-        for part in (self.web, self.socket, self.core):
+        for part in (self.fleet, self.web, self.socket, self.core):
             if part is not None:
                 part.close()
 
@@ -51,6 +52,12 @@ def attach(daemon) -> Control:
 
             control.web = WebConsole(core, cfg.web)
             event(log, "web_console", "web console at %s", control.web.url, rovi_url=control.web.url)
+        if cfg.fleet.enabled:
+            from rovi.control.mqtt import FleetFrontEnd
+
+            control.fleet = FleetFrontEnd(core, cfg.fleet)
+            event(log, "fleet", "fleet: robot %s on %s (commands %s)", control.fleet.id, control.fleet.broker,
+                  "on" if cfg.fleet.commands_enabled else "refused", rovi_fleet_id=control.fleet.id)
     except BaseException:
         control.close()
         raise

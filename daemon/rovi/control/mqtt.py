@@ -1,0 +1,335 @@
+"""The fleet front end: the control core over MQTT (docs/fleet.md).
+
+Out: ``rovi/<id>/status`` (retained, every ``fleet.status_period_s`` and at once on connect), ``events`` (every
+``ROVI_EVENT`` log event but the stats lines, and the winning behaviour's changes), ``detections`` (opt-in, at most
+``detections_hz``) and ``cmd/result``. In: ``cmd``, a control-core request plus an ``id`` echoed in the result,
+refused unless ``fleet.commands_enabled``. The last will sets ``status`` to offline.
+
+Nothing here can hold up driving: paho's own thread (loop_start) does the network and reconnects with backoff;
+messages wait in a bounded outbox (full: the oldest is dropped and counted) that one pump thread hands to paho
+only while connected, at most WINDOW unconfirmed at a time; commands run on a worker of their own, so a slow one
+(an e-stop waiting for its ack) never delays a keepalive. The pipeline never calls into this module.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+
+from rovi import __version__, fleet
+from rovi.config.schema import FleetConfig, parse_broker
+from rovi.control.core import ControlCore, Who
+from rovi.errors import ControlError, RoviError
+from rovi.service.logs import event
+
+log = logging.getLogger("rovi.fleet")
+
+WINDOW = 50  # messages handed to paho and not yet written (QoS 0) or acked (QoS 1); the rest wait in the outbox
+COMMANDS_WAITING = 16  # commands queued for the worker; beyond it a command is answered "busy"
+POLL_S = 0.1  # the pump's tick: the winning behaviour is looked at this often
+SKIPPED_EVENTS = frozenset({"stats"})  # periodic, and the status carries its figures
+MAX_CLIENT = 64
+STATUS_WHO = Who("fleet", "status")
+
+
+@dataclass(frozen=True)
+class Outgoing:
+    topic: str
+    payload: bytes
+    qos: int
+    retain: bool = False
+
+
+class Outbox:
+    """A bounded FIFO: when full, the oldest message is dropped and counted; ``put`` never blocks."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self.dropped = 0
+        self._q: deque[Outgoing] = deque()
+        self._lock = threading.Lock()
+
+    def put(self, msg: Outgoing) -> None:
+        with self._lock:
+            if len(self._q) >= self.size:
+                self._q.popleft()
+                self.dropped += 1
+            self._q.append(msg)
+
+    def take(self) -> Outgoing | None:
+        with self._lock:
+            return self._q.popleft() if self._q else None
+
+    def put_back(self, msg: Outgoing) -> None:
+        """Return a message ``take`` gave out (paho could not take it), ahead of the rest."""
+        with self._lock:
+            if len(self._q) >= self.size:
+                self.dropped += 1
+                return
+            self._q.appendleft(msg)
+
+    def __len__(self) -> int:
+        return len(self._q)
+
+
+class _EventForwarder(logging.Handler):
+    """Every ``ROVI_EVENT`` log record (rovi.service.logs.event) goes out on ``rovi/<id>/events`` too."""
+
+    def __init__(self, front: "FleetFrontEnd"):
+        super().__init__(logging.INFO)
+        self.front = front
+
+    def emit(self, record: logging.LogRecord) -> None:
+        name = getattr(record, "ROVI_EVENT", None)
+        if name is None or name in SKIPPED_EVENTS:
+            return
+        try:
+            message = record.getMessage()
+        except (TypeError, ValueError):
+            message = str(record.msg)
+        fields = {k[5:].lower(): v for k, v in vars(record).items() if k.startswith("ROVI_") and k != "ROVI_EVENT"}
+        self.front.publish_event(name, message, record.levelname, **fields)
+
+
+class FleetFrontEnd:
+    def __init__(self, core: ControlCore, cfg: FleetConfig, clock=time.monotonic):
+        self.core = core
+        self.cfg = cfg
+        self.clock = clock
+        self.id = cfg.id or fleet.default_id()
+        self.broker = parse_broker(cfg.broker)
+        self.outbox = Outbox(cfg.buffer)
+        self.sent = 0
+        self.connects = 0
+        self._unconfirmed = 0
+        self._count_lock = threading.Lock()
+        self._connected = threading.Event()
+        self._wake = threading.Event()
+        self._status_due = threading.Event()
+        self._halt = threading.Event()
+        self._down_logged = False
+        self._commands: queue.Queue = queue.Queue(COMMANDS_WAITING)
+        self.client = fleet.make_client(self.broker, f"rovi-{self.id}", cfg.username, cfg.password_file, cfg.ca_file)
+        self.client.will_set(self._topic(fleet.STATUS), self._offline("connection lost"), qos=1, retain=True)
+        self.client.reconnect_delay_set(cfg.reconnect_min_s, cfg.reconnect_max_s)
+        self.client.max_queued_messages_set(WINDOW)
+        self.client.on_connect = self._on_connect
+        self.client.on_connect_fail = self._on_connect_fail
+        self.client.on_disconnect = self._on_disconnect
+        self.client.on_message = self._on_message
+        self.client.on_publish = self._on_publish
+        self._forwarder = _EventForwarder(self)
+        logging.getLogger("rovi").addHandler(self._forwarder)
+        self._threads = [threading.Thread(target=self._pump, name="fleet-pump", daemon=True),
+                         threading.Thread(target=self._serve_commands, name="fleet-commands", daemon=True)]
+        for t in self._threads:
+            t.start()
+        try:
+            self.client.connect_async(self.broker.host, self.broker.port, cfg.keepalive_s)
+        except (OSError, ValueError) as exc:
+            self.close()
+            raise RoviError(f"fleet.broker: {exc}") from None
+        self.client.loop_start()  # paho's thread: connects, reconnects with backoff, keeps alive
+
+    def _topic(self, kind: str) -> str:
+        return fleet.topic(self.id, kind)
+
+    def _offline(self, reason: str) -> bytes:
+        return fleet.encode({"id": self.id, "state": "offline", "online": False, "reason": reason})
+
+    # ------------------------------------------------------------------ paho's thread
+
+    def _on_connect(self, client, userdata, flags, reason_code, properties) -> None:
+        if reason_code.is_failure:
+            self._log_down(f"the broker refused the connection: {reason_code}")
+            return
+        with self._count_lock:
+            self._unconfirmed = 0  # what was in flight is paho's to resend now
+        self.connects += 1
+        self._down_logged = False
+        client.subscribe(self._topic(fleet.CMD), qos=1)
+        self._connected.set()
+        self._status_due.set()
+        self._wake.set()
+        event(log, "fleet_connected", "fleet: connected to %s as %s%s", self.broker, self.id,
+              " (reconnected)" if self.connects > 1 else "", rovi_broker=str(self.broker))
+
+    def _on_connect_fail(self, client, userdata) -> None:
+        self._log_down("cannot connect; retrying with backoff")
+
+    def _on_disconnect(self, client, userdata, flags, reason_code, properties) -> None:
+        was = self._connected.is_set()
+        self._connected.clear()
+        if was and not self._halt.is_set():
+            self._log_down(f"connection lost ({reason_code}); reconnecting with backoff")
+
+    def _log_down(self, why: str) -> None:
+        if not self._down_logged:  # once per outage, not once per retry
+            self._down_logged = True
+            event(log, "fleet_down", "fleet: broker %s: %s; the robot keeps running", self.broker, why,
+                  level=logging.WARNING, rovi_broker=str(self.broker))
+
+    def _on_publish(self, client, userdata, mid, reason_code, properties) -> None:
+        with self._count_lock:
+            self._unconfirmed = max(0, self._unconfirmed - 1)
+        self._wake.set()
+
+    def _on_message(self, client, userdata, msg) -> None:
+        try:
+            request = fleet.decode(msg.payload)
+        except ValueError as exc:
+            self._answer(None, {"ok": False, "error": f"request: not JSON: {exc}", "field": "request"})
+            return
+        if not isinstance(request, dict):
+            self._answer(None, {"ok": False, "error": "request: expected a JSON object with 'op'", "field": "op"})
+            return
+        cid = request.pop("id", None)
+        if not self.cfg.commands_enabled:
+            log.info("fleet: refused %r from %s: fleet.commands_enabled is false", request.get("op"),
+                     _client_name(request))
+            self._answer(cid, {"ok": False, "error": "fleet.commands_enabled: false on this robot: commands over "
+                                                    "MQTT are refused", "field": "fleet.commands_enabled"})
+            return
+        try:
+            self._commands.put_nowait((cid, request))
+        except queue.Full:
+            self._answer(cid, {"ok": False, "error": f"busy: {COMMANDS_WAITING} commands waiting", "field": None})
+
+    # ------------------------------------------------------------------ commands
+
+    def _serve_commands(self) -> None:
+        while True:
+            item = self._commands.get()
+            if item is None:
+                return
+            cid, request = item
+            who = Who("fleet", _client_name(request))
+            try:
+                answer = {"ok": True, "result": self.core.handle(request, who)}
+            except ControlError as exc:
+                answer = {"ok": False, "error": str(exc), "field": exc.field}
+            except RoviError as exc:
+                answer = {"ok": False, "error": str(exc), "field": None}
+            self._answer(cid, answer)
+
+    def _answer(self, cid, answer: dict) -> None:
+        self._put(fleet.RESULT, {"id": cid, **answer}, qos=1)
+
+    # ------------------------------------------------------------------ out
+
+    def _put(self, kind: str, obj: dict, qos: int) -> None:
+        self.outbox.put(Outgoing(self._topic(kind), fleet.encode(obj), qos))
+        self._wake.set()
+
+    def publish_event(self, name: str, message: str, level: str = "INFO", **fields) -> None:
+        self._put(fleet.EVENTS, {"id": self.id, "t": round(time.time(), 3), "event": name, "level": level,
+                                 "message": message, **fields}, qos=1)
+
+    def status(self) -> dict:
+        s = self.core.status(STATUS_WHO)
+        out = {"id": self.id, "online": True, "t": round(time.time(), 3), "period_s": self.cfg.status_period_s,
+               "version": __version__}
+        for key in ("state", "fps", "link", "camera", "pose", "motors", "decision", "running", "estop", "frames",
+                    "dropped", "latency_ms", "link_stats"):
+            out[key] = s[key]
+        out["behaviours"] = [b["name"] for b in s["behaviours"] if b["enabled"]]
+        robot = self.core.daemon.robot
+        fw = robot.status if robot is not None else None
+        if fw is not None:  # the firmware's own counters: a deadman trip means motion commands stopped arriving
+            out["firmware"] = {k: getattr(fw.msg, k) for k in ("uptime_ms", "deadman_trips", "dropped", "bad_crc")}
+        out["fleet"] = {"sent": self.sent, "dropped": self.outbox.dropped, "queued": len(self.outbox),
+                        "connects": self.connects, "commands": self.cfg.commands_enabled}
+        return out  # no battery: the firmware reports none yet (the key appears once it does)
+
+    def _detections(self) -> dict | None:
+        latest = self.core.pipeline.latest
+        if latest is None:
+            return None
+        return {"id": self.id, "t": round(time.time(), 3), "seq": latest.seq, "size": list(latest.size),
+                "items": [x.to_json() for x in latest.detections]}
+
+    def _pump(self) -> None:
+        next_status = next_detections = self.clock()
+        last_seq = None
+        winner = None
+        while not self._halt.is_set():
+            now = self.clock()
+            try:
+                decision = self.core.pipeline.decision
+                source = decision.source if decision is not None else None
+                if source != winner:
+                    reason = decision.proposal.reason if decision is not None and decision.proposal else ""
+                    self.publish_event("behaviour", f"behaviour {winner} -> {source}", was=winner, now=source,
+                                       reason=reason)
+                    winner = source
+                if self.cfg.detections and now >= next_detections:
+                    next_detections = now + 1.0 / self.cfg.detections_hz
+                    det = self._detections()
+                    if det is not None and det["seq"] != last_seq:
+                        last_seq = det["seq"]
+                        self._put(fleet.DETECTIONS, det, qos=0)
+                if self._connected.is_set() and (now >= next_status or self._status_due.is_set()):
+                    self._status_due.clear()
+                    next_status = now + self.cfg.status_period_s
+                    # the newest status goes straight to paho: a stale one is worth nothing, so it never queues
+                    info = self.client.publish(self._topic(fleet.STATUS), fleet.encode(self.status()), qos=1,
+                                               retain=True)
+                    if info.rc == 0:
+                        with self._count_lock:
+                            self._unconfirmed += 1
+                self._drain()
+            except Exception:  # noqa: BLE001 - a fault here must never reach driving; it is logged, the pump goes on
+                log.exception("fleet: publishing failed")
+            self._wake.wait(POLL_S)
+            self._wake.clear()
+
+    def _drain(self) -> None:
+        import paho.mqtt.client as mqtt
+
+        while self._connected.is_set():
+            with self._count_lock:
+                if self._unconfirmed >= WINDOW:
+                    return
+            msg = self.outbox.take()
+            if msg is None:
+                return
+            info = self.client.publish(msg.topic, msg.payload, qos=msg.qos, retain=msg.retain)
+            if info.rc == mqtt.MQTT_ERR_QUEUE_SIZE or (info.rc == mqtt.MQTT_ERR_NO_CONN and msg.qos == 0):
+                self.outbox.put_back(msg)  # paho did not keep it
+                return
+            with self._count_lock:
+                self._unconfirmed += 1
+            self.sent += 1
+
+    # ------------------------------------------------------------------ stop
+
+    def close(self) -> None:
+        """Say offline (the will is only for an unclean end), then disconnect; at most about a second."""
+        self._halt.set()
+        self._wake.set()
+        logging.getLogger("rovi").removeHandler(self._forwarder)
+        try:
+            self._commands.put_nowait(None)
+        except queue.Full:
+            pass
+        for t in self._threads:
+            t.join(1.0)
+        if self._connected.is_set():
+            info = self.client.publish(self._topic(fleet.STATUS), self._offline("stopped"), qos=1, retain=True)
+            try:
+                info.wait_for_publish(1.0)
+            except (RuntimeError, ValueError):
+                pass  # not sent: the broker's copy ends with the will instead
+        self.client.disconnect()
+        stopper = threading.Thread(target=self.client.loop_stop, name="fleet-stop", daemon=True)
+        stopper.start()
+        stopper.join(1.0)  # a connect under way may take its timeout; the thread dies with the process
+
+
+def _client_name(request: dict) -> str:
+    client = request.get("client")
+    return client if isinstance(client, str) and client.isprintable() and 0 < len(client) <= MAX_CLIENT else "anonymous"
