@@ -16,6 +16,7 @@ APT_PACKAGES=(
   simavr libsimavr-dev libsimavrparts1 libelf-dev
   clang libclang-rt-14-dev
   chromium  # the web console's browser tests (Playwright drives /usr/bin/chromium)
+  mosquitto  # the fleet tests start a real MQTT broker as a child (not as a service)
   systemd
   debootstrap mmdebstrap systemd-container
 )
