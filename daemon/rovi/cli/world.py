@@ -28,6 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--plot", metavar="PNG", help="write the top-down picture of the run")
     run.add_argument("--video", metavar="MP4", help="write what the camera saw")
     run.add_argument("--log", metavar="JSONL", help="write the truth log (one JSON record per physics step)")
+    run.add_argument("--record", metavar="MCAP", help="record the run (frames, decisions, link) to this MCAP file")
     run.add_argument("-v", "--verbose", action="store_true", help="the daemon's INFO log on stderr")
     run.set_defaults(func=_run)
     lst = cmds.add_parser("list", help="the shipped scenarios")
@@ -78,6 +79,7 @@ def _tune(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from rovi.errors import ConfigError
     from rovi.service import logs
     from rovi.world.runner import run_scenario
     from rovi.world.scenario import load_scenario
@@ -85,8 +87,11 @@ def _run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     logs.setup("INFO" if args.verbose else "WARNING", "stderr")
     if args.seeds:
+        if args.record:
+            raise ConfigError(["--record: one run only (not with --seeds)"])
         return _sweep(scenario, args)
-    result = run_scenario(scenario, args.backend, args.seed, args.plot, args.video, args.log, args.duration, signals=True)
+    result = run_scenario(scenario, args.backend, args.seed, args.plot, args.video, args.log, args.duration, signals=True,
+                          record=args.record)
     if args.json:
         print(json.dumps(result.to_json()), flush=True)
     else:

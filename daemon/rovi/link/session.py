@@ -127,6 +127,7 @@ class Session:
         self._running = False
         self._thread: threading.Thread | None = None
         self._frame_hooks: list[Callable[[Frame, float], None]] = []
+        self._tx_hooks: list[Callable[[object, int, float], None]] = []
 
     # ------------------------------------------------------------------ public
 
@@ -141,6 +142,11 @@ class Session:
     def add_frame_hook(self, fn: Callable[[Frame, float], None]) -> None:
         """fn(frame, t) for every valid MCU frame (used by benchmarks and `rovi link watch`)."""
         self._frame_hooks.append(fn)
+
+    def add_tx_hook(self, fn: Callable[[object, int, float], None]) -> None:
+        """fn(msg, seq, t) for every command sent (not retransmits, not HELLO), with the session's lock
+        held: it must not block (the recorder only enqueues)."""
+        self._tx_hooks.append(fn)
 
     def add_keepalive(self, fn: Callable[[float], object | None]) -> None:
         """fn(now) -> a message to send (non-blocking) when nothing went out for KEEPALIVE_MS, or
@@ -194,9 +200,12 @@ class Session:
                 return None
             seq = self._window.next_seq()
             wire = encode_frame(msg, seq, payload)
-            self._window.sent(seq, msg, wire, time.monotonic())
+            now = time.monotonic()
+            self._window.sent(seq, msg, wire, now)
             self._results.pop(seq, None)
             self._write(wire)
+            for hook in self._tx_hooks:
+                hook(msg, seq, now)
             return seq
 
     def wait_acked(self, seq: int, timeout: float) -> int | None:

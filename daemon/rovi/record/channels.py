@@ -33,7 +33,8 @@ POSE, TF = "/rovi/pose", "/tf"
 LINK_TX, LINK_ACK, LINK_RX, LOG = "/rovi/link/tx", "/rovi/link/ack", "/rovi/link/rx", "/rovi/log"
 CAMERA_FRAME, ODOM_FRAME, BASE_FRAME = "camera", "odom", "base_link"
 MESSAGE_ENCODING, SCHEMA_ENCODING = "json", "jsonschema"
-META_CONFIG, META_FIRMWARE, META_ROVI = "config", "firmware", "rovi"  # MCAP metadata record names
+META_CONFIG, META_FIRMWARE, META_ROVI = "config", "firmware", "rovi"  # MCAP metadata records, at start
+META_RECORD = "record"  # at the end of each file: messages written, dropped (queue full), images
 CONFIG_YAML, CONFIG_PATH = "yaml", "path"  # the config record's keys: the effective YAML, the file it came from
 STAGES = ("wait", "detect", "decide", "send", "total")
 ACK_TIMEOUT = "timeout"
@@ -137,7 +138,8 @@ def stamp(ns: int) -> dict[str, int]:
 
 
 def plain(value: Any) -> Any:
-    """JSON-able copy of dataclasses, enums, tuples and numpy scalars/arrays (NaN/inf become None)."""
+    """JSON-able copy of dataclasses, enums, tuples and numpy scalars/arrays (NaN/inf become None, other objects
+    their str)."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, dict):
@@ -150,7 +152,9 @@ def plain(value: Any) -> Any:
         return value if math.isfinite(value) else None
     if hasattr(value, "tolist"):  # numpy
         return plain(value.tolist())
-    return value
+    if value is None or isinstance(value, (str, int)):
+        return value
+    return str(value)  # a Path, a compiled threshold table...: its text, never a failed recording
 
 
 def image(jpeg: bytes, ns: int) -> dict[str, Any]:
@@ -159,20 +163,28 @@ def image(jpeg: bytes, ns: int) -> dict[str, Any]:
             "data": base64.b64encode(jpeg).decode("ascii")}
 
 
+def image_json(jpeg: bytes, ns: int) -> bytes:
+    """``encode(image(jpeg, ns))`` without json's pass over the base64 text (a few times faster at 40 KB)."""
+    sec, nsec = divmod(ns, 1_000_000_000)
+    return (b'{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"%s","format":"jpeg","data":"'
+            % (sec, nsec, CAMERA_FRAME.encode()) + base64.b64encode(jpeg) + b'"}')
+
+
 def image_jpeg(body: dict[str, Any]) -> bytes:
     return base64.b64decode(body["data"])
 
 
 def tick(perception: Perception, frame_seq: int | None, detections, image_recorded: bool, camera_ok: bool,
-         proposals, decision, stages_ms: dict[str, float]) -> dict[str, Any]:
-    """One pipeline tick. ``detections``: the frame's merged result, None on a tick without a frame."""
+         proposals, decision, stages_ms: dict[str, float], odometry: bool = True) -> dict[str, Any]:
+    """One pipeline tick. ``detections``: the frame's merged result, None on a tick without a frame.
+    ``odometry`` False: the pipeline has none, so ``pose`` is null."""
     p = perception
     return {
         "t": p.t, "frame_seq": frame_seq, "frame_t": p.frame_t,
         "frame_size": list(p.frame_size) if p.frame_size else None, "image_recorded": image_recorded,
         "camera_ok": camera_ok, "detections": None if detections is None else [d.to_json() for d in detections],
         "vision_ok": p.vision_ok, "sonar_mm": p.sonar_mm, "sonar_t": p.sonar_t, "sonar_expected": p.sonar_expected,
-        "sonar_fault": p.sonar_fault, "pose": plain(p.pose), "link_up": p.link_up,
+        "sonar_fault": p.sonar_fault, "pose": plain(p.pose) if odometry else None, "link_up": p.link_up,
         "proposals": [{"behaviour": name, "proposal": plain(prop)} for name, prop in proposals],
         "decision": decision_body(decision),
         "stages_ms": {k: round(v, 4) for k, v in stages_ms.items() if k in STAGES},

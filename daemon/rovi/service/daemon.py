@@ -65,6 +65,7 @@ class Daemon:
         self.camera_state = "starting"
         self.link_state = "down"
         self.i2c_sonar = None  # rovi.sonar.i2c.I2cSonar when sonar.source is i2c
+        self.recorder = None  # rovi.record.writer.Recorder when record.enabled
         self.exit_reason = ""
 
     # ------------------------------------------------------------------ start
@@ -108,6 +109,10 @@ class Daemon:
         attach = getattr(self.source, "attach", None)
         if callable(attach):  # a simulated world drives the physics of the backend the link opened
             attach(self.robot, self.pipeline.odometry)
+        if cfg.record.enabled:
+            from rovi.record.hooks import attach as record
+
+            self.recorder = record(self)
         self.capture.start()
         self.pipeline.start()
         try:
@@ -278,6 +283,10 @@ class Daemon:
             self.robot.close()
         if self.i2c_sonar is not None:
             self.i2c_sonar.close()
+        if self.recorder is not None:  # last: the final STOP and its ack are in the recording
+            from rovi.record.hooks import detach
+
+            detach(self, self.recorder)
         event(log, "stopped", "stopped (%s): STOP %s, camera closed", self.exit_reason or "exit",
               "acked" if acked else "NOT acked")
         self.notifier.close()

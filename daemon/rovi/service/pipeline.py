@@ -60,6 +60,7 @@ class Pipeline(threading.Thread):
         self.sonar_watch = sonar or SonarWatch(SENSOR_MAX_AGE_S)
         self.sonar_source = sonar_source
         self.sonar: SonarView | None = None
+        self.recorder = None  # rovi.record.writer.Recorder while recording: each tick is handed to it
 
     def stop(self, timeout: float = 2.0) -> None:
         self._halt.set()
@@ -107,11 +108,15 @@ class Pipeline(threading.Thread):
         t3 = time.monotonic()
         self.decision = decision
         self.stats.tick()
+        stages["decide"] = (t2 - t1) * 1000
+        stages["send"] = (t3 - t2) * 1000
         if frame is not None:
-            stages["decide"] = (t2 - t1) * 1000
-            stages["send"] = (t3 - t2) * 1000
             stages["total"] = (t3 - frame.t) * 1000
             self.stats.record(stages)
+        recorder = self.recorder
+        if recorder is not None:  # after the motors: references only, the recorder's thread encodes
+            recorder.tick(perception, frame, self.latest.detections if frame is not None else None,
+                          self.proposals if camera_ok else (), decision, stages, camera_ok, self.odometry is not None)
         return decision
 
     def _propose(self, behaviour: Behaviour, perception: Perception) -> Proposal | None:

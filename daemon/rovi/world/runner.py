@@ -84,12 +84,17 @@ class _Recorder:
 
 def run_scenario(scenario: Scenario, backend: str = "emulator", seed: int | None = None, plot: str | None = None,
                  video: str | None = None, log_path: str | None = None, duration_s: float | None = None,
-                 signals: bool = False) -> Result:
-    """Run the daemon on the scenario's world; ``signals``: SIGTERM/SIGINT end the run (the CLI's choice)."""
+                 signals: bool = False, record: str | None = None) -> Result:
+    """Run the daemon on the scenario's world; ``signals``: SIGTERM/SIGINT end the run (the CLI's choice);
+    ``record``: an MCAP file to record the run to (rovi.record)."""
     from rovi.capture.world import WorldSource
     from rovi.service.daemon import Daemon
 
     config = scenario_config(scenario, backend, seed, log_path)
+    if record is not None:
+        from rovi.cli.run import use_record
+
+        use_record(config, record)
     source = WorldSource(config)
     timings: list[float] = []
     render = source.sim.frame
