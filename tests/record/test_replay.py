@@ -146,3 +146,10 @@ def test_bad_config_is_a_usage_error(recorded, tmp_path, capsys):
     assert main(["replay", str(path), "-c", str(cfg)]) == 2
     err = capsys.readouterr().err
     assert f"{cfg}:2" in err and "kp" in err
+
+
+def test_recorded_detections_skip_the_detectors(recorded, capsys):
+    path, _ = recorded
+    assert main(["replay", str(path), "--recorded-detections", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["frames_rerun"] == 0 and out["frames_recorded_detections"] == TICKS and out["differing"] == 0

@@ -29,6 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--export", metavar="DIR",
                         help="write annotated frames, a video (when OpenCV can write MP4) and a plot to DIR")
     parser.add_argument("--no-video", action="store_true", help="with --export: frames and plot only")
+    parser.add_argument("--recorded-detections", action="store_true",
+                        help="use the recorded detections instead of re-running the detectors: checks a behaviour "
+                             "or gain change without what the JPEG frames change in vision")
     parser.set_defaults(func=_replay)
 
 
@@ -69,7 +72,7 @@ def _replay(args: argparse.Namespace) -> int:
 
     progress = Progress()
     try:
-        result = replay(args.file, args.config, factory, progress)
+        result = replay(args.file, args.config, factory, progress, rerun=not args.recorded_detections)
     finally:
         progress.done()
     if result.truncated:

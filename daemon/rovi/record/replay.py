@@ -78,7 +78,7 @@ class ReplayResult:
     ticks: int = 0
     frames: int = 0  # ticks that processed a frame
     frames_rerun: int = 0  # ... whose recorded image the detectors ran on again
-    frames_recorded_detections: int = 0  # ... without an image: the recorded detections stood in
+    frames_recorded_detections: int = 0  # ... without an image (or not re-run): the recorded detections stood in
     detections_differ: int = 0  # re-run frames whose detections differ from the recorded ones
     camera_lost_ticks: int = 0
     differing: int = 0
@@ -193,8 +193,9 @@ def _recorded_detections(body: dict[str, Any]) -> list[Detection]:
 
 
 def replay(path: str, config_path: str | None = None, exporter_factory: Callable | None = None,
-           progress: Callable[[float, int], None] | None = None) -> ReplayResult:
-    """Replay ``path``; ``exporter_factory(detectors)`` gives an export.Exporter; ``progress(fraction, ticks)``."""
+           progress: Callable[[float, int], None] | None = None, rerun: bool = True) -> ReplayResult:
+    """Replay ``path``; ``exporter_factory(detectors)`` gives an export.Exporter; ``progress(fraction, ticks)``.
+    ``rerun`` False: the recorded detections on every frame, the detectors are not run."""
     recording = Recording(path)
     config, origin = replay_config(recording, config_path)
     result = ReplayResult(file=str(path), config=origin)
@@ -213,7 +214,7 @@ def replay(path: str, config_path: str | None = None, exporter_factory: Callable
                 exporter = exporter_factory(replayer.detectors) if exporter_factory else None
                 start += time.perf_counter() - setup  # the detectors' one-off tables are not replay speed
             first_t = body["t"] if first_t is None else first_t
-            detections, image = _frame(rec, replayer, result)
+            detections, image = _frame(rec, replayer, result, rerun, exporter is not None)
             decision, proposals = replayer.step(body, detections)
             replayed = channels.decision_body(decision)
             recorded = body["decision"]
@@ -253,16 +254,16 @@ def replay(path: str, config_path: str | None = None, exporter_factory: Callable
     return result
 
 
-def _frame(rec: TickRecord, replayer: Replayer, result: ReplayResult):
+def _frame(rec: TickRecord, replayer: Replayer, result: ReplayResult, rerun: bool, exporting: bool):
     """(this tick's detections or None, the decoded image or None)."""
     body = rec.body
     if body.get("frame_seq") is None:
         return None, None
     result.frames += 1
-    if rec.image is None:
+    image = decode_image(rec.image) if rec.image is not None and (rerun or exporting) else None
+    if image is None or not rerun:
         result.frames_recorded_detections += 1
-        return _recorded_detections(body), None
-    image = decode_image(rec.image)
+        return _recorded_detections(body), image
     detections = replayer.detect(image, body)
     result.frames_rerun += 1
     if body.get("detections") is not None and [d.to_json() for d in detections] != body["detections"]:
