@@ -145,6 +145,16 @@ def test_a_change_during_a_gesture_waits_for_it_to_finish():
     assert beeps(out) == [0.0, 0.9]
 
 
+def test_a_late_tick_delays_the_gesture_instead_of_skipping_a_pulse():
+    """A loaded host that misses ticks for longer than step_s: every pulse is still sent, each held step_s."""
+    b = ColorReaction(ColorReaction.Params(confirm_s=0.0), ENV)
+    ticks = [0.0, 0.05, 0.7, 0.75, 1.0, 1.05, 1.3, 1.35, 1.6, 1.65]  # nothing from 0.05 to 0.7 s
+    out = [(t, b.propose(frame(t, blob("red")))) for t in ticks]
+    moves = servo_moves(out)
+    assert [m for _, m in moves] == [((1, 1800, 150),), ((1, 1200, 150),), ((1, 1500, 150),)]
+    assert [t for t, _ in moves] == [0.0, 0.7, 1.0]
+
+
 def test_which_colour_nods_is_config_and_small_or_brief_colours_do_nothing():
     b = ColorReaction(ColorReaction.Params(nod_colors=["blue"], shake_colors=["red"], confirm_s=0.1), ENV)
     out = run(b, [(0.0, [blob("blue", 1000)]), (0.5, [blob("blue")]), (0.55, []), (1.0, [blob("red")])], until=2.5)

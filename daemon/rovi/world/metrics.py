@@ -365,5 +365,5 @@ def servo_mismatches(run: Run, c: Criterion) -> float:
         elif r["t"] - since >= hold and pulse and (not settled or abs(settled[-1] - pulse) > tol):
             settled.append(pulse)
     want = [float(v) for v in c.args.get("expect", [])]
-    run.extra.setdefault("servos", {})[c.label] = settled
+    run.extra.setdefault("servos", {})[f"servo{servo}"] = settled  # two criteria share one label
     return edit_distance(settled, want, lambda a, b: abs(a - b) <= tol)

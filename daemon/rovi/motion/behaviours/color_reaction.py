@@ -57,7 +57,8 @@ class ColorReaction(Behaviour):
         self.dominant = "none"  # the colour last reacted to (or "none")
         self._candidate: tuple[str, float] | None = None  # (colour, since)
         self._last_dominant_t: float | None = None
-        self._gesture: list[tuple[float, int, int]] = []  # (start time, servo, pulse) still to send
+        self._gesture: list[tuple[int, int]] = []  # (servo, pulse) still to send; (-1, 0) ends the gesture
+        self._next_t = 0.0  # when the next step of the gesture is due
         self._step: tuple[int, int] | None = None  # the move being held
         self._wanted = "none"  # the confirmed dominant colour, reacted to once the gesture is over
 
@@ -88,9 +89,12 @@ class ColorReaction(Behaviour):
             self._wanted, self._candidate = "none", None
 
     def _advance(self, t: float) -> None:
-        while self._gesture and self._gesture[0][0] <= t:
-            _, servo, us = self._gesture.pop(0)
+        # One step per tick, each held step_s from when it was actually proposed: a late tick (a loaded
+        # Pi) delays the gesture instead of shortening or skipping a pulse.
+        if self._gesture and t >= self._next_t:
+            servo, us = self._gesture.pop(0)
             self._step = (servo, us) if servo >= 0 else None
+            self._next_t = t + self.params.step_s
             if not self._gesture:  # the camera is still again: start looking afresh
                 self._last_dominant_t, self._candidate = t, None
 
@@ -109,8 +113,8 @@ class ColorReaction(Behaviour):
             g = self.gesture_for(self.dominant)
             if g is not None:
                 servo, pulses = g
-                self._gesture = [(p.t + i * prm.step_s, servo, us) for i, us in enumerate(pulses)]
-                self._gesture.append((p.t + len(pulses) * prm.step_s, -1, 0))  # the end of the last step
+                self._gesture = [(servo, us) for us in pulses] + [(-1, 0)]  # (-1, 0): the end of the last step
+                self._next_t = p.t
                 self._advance(p.t)
         if self._step is None and beep is None and self.dominant == "none":
             return None
