@@ -85,7 +85,7 @@ def test_truncated_file_replays_up_to_its_last_complete_chunk(recorded, tmp_path
 def test_frames_without_images_use_the_recorded_detections(tmp_path):
     path = tmp_path / "sparse.mcap"
     bodies = record_run(path, 30, frame_every=2, image_every=3)
-    result = replay(str(path))
+    result = replay(str(path), detections="rerun")
     frames = sum(b["frame_seq"] is not None for b in bodies)
     with_image = sum(b["image_recorded"] for b in bodies)
     assert result.frames == frames and result.frames_rerun == with_image
@@ -150,6 +150,16 @@ def test_bad_config_is_a_usage_error(recorded, tmp_path, capsys):
 
 def test_recorded_detections_skip_the_detectors(recorded, capsys):
     path, _ = recorded
-    assert main(["replay", str(path), "--recorded-detections", "--json"]) == 0
+    assert main(["replay", str(path), "--detections", "recorded", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["frames_rerun"] == 0 and out["frames_recorded_detections"] == TICKS and out["differing"] == 0
+
+
+def test_motor_tolerance_allows_small_differences_of_the_same_decision_only():
+    from rovi.record.replay import same_decision
+
+    rec = {"source": "color_track", "motors": [-547, 547, 0, 0], "stop": False}
+    near = {"source": "color_track", "motors": [-549, 548, 0, 0], "stop": False}
+    assert not same_decision(rec, near) and same_decision(rec, near, 2) and not same_decision(rec, near, 1)
+    assert not same_decision(rec, {**near, "source": "avoid"}, 100)  # another behaviour won: never the same
+    assert not same_decision(rec, {**near, "stop": True}, 100)

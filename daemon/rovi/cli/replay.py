@@ -13,6 +13,9 @@ import json
 import sys
 import time
 
+from rovi.cli.common import number
+
+DETECTIONS = ("auto", "rerun", "recorded")  # rovi.record.replay.DETECTIONS (not imported here: --help stays quick)
 
 def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
@@ -29,9 +32,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--export", metavar="DIR",
                         help="write annotated frames, a video (when OpenCV can write MP4) and a plot to DIR")
     parser.add_argument("--no-video", action="store_true", help="with --export: frames and plot only")
-    parser.add_argument("--recorded-detections", action="store_true",
-                        help="use the recorded detections instead of re-running the detectors: checks a behaviour "
-                             "or gain change without what the JPEG frames change in vision")
+    parser.add_argument("--detections", choices=DETECTIONS, default="auto",
+                        help="rerun: the detectors on every recorded image (the recorded detections where a frame "
+                             "has none); recorded: never run them (a behaviour or gain change, judged without what "
+                             "JPEG changes in vision); auto (default): rerun when every frame's image was recorded")
+    parser.add_argument("--motor-tolerance", type=number(int, 0, 100000), default=0, metavar="N",
+                        help="decisions with the same behaviour and stop whose motor values differ by at most N "
+                             "(PWM or ticks/s) count as the same (default 0: exact)")
     parser.set_defaults(func=_replay)
 
 
@@ -72,7 +79,7 @@ def _replay(args: argparse.Namespace) -> int:
 
     progress = Progress()
     try:
-        result = replay(args.file, args.config, factory, progress, rerun=not args.recorded_detections)
+        result = replay(args.file, args.config, factory, progress, args.detections, args.motor_tolerance)
     finally:
         progress.done()
     if result.truncated:

@@ -88,6 +88,10 @@ class ReplayResult:
     wall_s: float = 0.0  # replaying the ticks (reading, decoding, detecting, deciding), not the one-off set-up
     truncated: str = ""
     export: dict[str, Any] | None = None
+    detections: str = "rerun"  # what drove the behaviours: rerun detectors, or the recorded detections
+    motor_tolerance: int = 0
+    motor_diff_max: int = 0  # the largest motor difference among the ticks that count as the same
+    notes: list[str] = field(default_factory=list)
 
     @property
     def speed(self) -> float | None:
@@ -110,6 +114,10 @@ class ReplayResult:
         out["speed_x_realtime"] = round(self.speed, 2) if self.speed is not None else None
         out["truncated"] = self.truncated or None
         out["export"] = self.export
+        out["detections"] = self.detections
+        out["motor_tolerance"] = self.motor_tolerance
+        out["motor_diff_max"] = self.motor_diff_max
+        out["notes"] = self.notes
         return out
 
 
@@ -192,13 +200,52 @@ def _recorded_detections(body: dict[str, Any]) -> list[Detection]:
     return [channels.detection_from_json(d) for d in body.get("detections") or ()]
 
 
+DETECTIONS = ("auto", "rerun", "recorded")
+
+
+def frames_with_images(recording: Recording) -> tuple[int, int]:
+    """(ticks that processed a frame, those whose image was recorded): a pass over the ticks alone."""
+    frames = images = 0
+    for rec in recording.messages((channels.TICK,)):
+        if rec.body.get("frame_seq") is not None:
+            frames += 1
+            images += bool(rec.body.get("image_recorded"))
+    return frames, images
+
+
+def same_decision(recorded: dict[str, Any], replayed: dict[str, Any], motor_tolerance: int = 0) -> bool:
+    """``channels.decision_key`` equal, or, with a tolerance, the same source and stop with every motor value
+    within ``motor_tolerance`` (a re-run on JPEG frames moves a blob by a fraction of a pixel)."""
+    a, b = channels.decision_key(recorded), channels.decision_key(replayed)
+    if a == b:
+        return True
+    (src_a, motors_a, stop_a), (src_b, motors_b, stop_b) = a, b
+    return (motor_tolerance > 0 and src_a == src_b and stop_a == stop_b and len(motors_a) == len(motors_b)
+            and all(abs(x - y) <= motor_tolerance for x, y in zip(motors_a, motors_b)))
+
+
 def replay(path: str, config_path: str | None = None, exporter_factory: Callable | None = None,
-           progress: Callable[[float, int], None] | None = None, rerun: bool = True) -> ReplayResult:
+           progress: Callable[[float, int], None] | None = None, detections: str = "auto",
+           motor_tolerance: int = 0) -> ReplayResult:
     """Replay ``path``; ``exporter_factory(detectors)`` gives an export.Exporter; ``progress(fraction, ticks)``.
-    ``rerun`` False: the recorded detections on every frame, the detectors are not run."""
+
+    ``detections``: ``rerun`` the detectors on every recorded image (the recorded detections where a frame has
+    none), ``recorded`` never run them, ``auto`` re-run when every frame's image is in the file, else recorded
+    (a tracker run on one frame in six, its ids mixed with the live tracker's, follows nothing)."""
+    if detections not in DETECTIONS:
+        raise ValueError(f"detections must be one of {DETECTIONS}")
     recording = Recording(path)
     config, origin = replay_config(recording, config_path)
-    result = ReplayResult(file=str(path), config=origin)
+    result = ReplayResult(file=str(path), config=origin, motor_tolerance=motor_tolerance)
+    if detections == "auto":
+        frames, images = frames_with_images(recording)
+        detections = "rerun" if images == frames else "recorded"
+        if images < frames and config.detectors:
+            result.notes.append(f"{frames - images} of {frames} frames have no image (record.image_fps): the "
+                                f"recorded detections drive every frame and the detectors are not re-run "
+                                f"(--detections rerun runs them on the {images} images there are)")
+    result.detections = detections
+    rerun = detections == "rerun"
     replayer: Replayer | None = None
     exporter = None
     summaries: dict[str, BehaviourSummary] = {}
@@ -218,7 +265,9 @@ def replay(path: str, config_path: str | None = None, exporter_factory: Callable
             decision, proposals = replayer.step(body, detections)
             replayed = channels.decision_body(decision)
             recorded = body["decision"]
-            diverged = channels.decision_key(replayed) != channels.decision_key(recorded)
+            diverged = not same_decision(recorded, replayed, motor_tolerance)
+            if not diverged and recorded["source"] == replayed["source"]:
+                result.motor_diff_max = max(result.motor_diff_max, _motor_diff(recorded, replayed))
             rel_t = body["t"] - first_t
             if diverged:
                 result.differing += 1
@@ -271,6 +320,10 @@ def _frame(rec: TickRecord, replayer: Replayer, result: ReplayResult, rerun: boo
     return detections, image
 
 
+def _motor_diff(a: dict[str, Any], b: dict[str, Any]) -> int:
+    return max((abs(x - y) for x, y in zip(a["motors"], b["motors"])), default=0)
+
+
 def _twist(decision: dict[str, Any]) -> tuple[float, float, float] | None:
     tw = decision.get("twist")
     return (tw["vx"], tw["vy"], tw["omega"]) if tw else None
@@ -283,7 +336,7 @@ def _compare_proposals(index: int, t: float, body: dict, proposals: list, summar
     for name in dict.fromkeys([*replayed, *recorded]):
         s = summaries.setdefault(name, BehaviourSummary(name))
         before, after = recorded.get(name), replayed.get(name)
-        if before != after:
+        if not _close(before, after):
             s.changed += 1
             if s.first is None:
                 s.first = Divergence(index, t, {"proposal": before}, {"proposal": after})
@@ -291,20 +344,39 @@ def _compare_proposals(index: int, t: float, body: dict, proposals: list, summar
         s.won_replayed += replayed_decision["source"] == name
 
 
+PROPOSAL_TOL = 1e-4  # a proposal's number this close counts as unchanged (recorded detections carry 3 decimals)
+
+
+def _close(a: Any, b: Any) -> bool:
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool) \
+            and not isinstance(b, bool):
+        return abs(a - b) <= PROPOSAL_TOL * max(1.0, abs(a), abs(b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_close(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_close(x, y) for x, y in zip(a, b))
+    return a == b
+
+
 def text_report(r: ReplayResult) -> list[str]:
     """The human summary ``rovi replay`` prints."""
     lines = [f"{r.file}: {r.ticks} ticks, {r.recorded_s:.1f} s recorded, replayed in {r.wall_s:.2f} s"
              + (f" ({r.speed:.1f}x real time)" if r.speed else "") + f"; config {r.config}"]
     lines.append(f"  frames: {r.frames} ({r.frames_rerun} re-run on their image, {r.frames_recorded_detections} "
-                 f"without one used the recorded detections; {r.detections_differ} re-run gave other detections)")
+                 f"on the recorded detections; {r.detections_differ} re-run gave other detections than recorded)")
+    lines.extend(f"  note: {n}" for n in r.notes)
     if r.camera_lost_ticks:
         lines.append(f"  camera lost on {r.camera_lost_ticks} ticks (stopped, as live)")
+    within = f" (motors within {r.motor_tolerance}: at most {r.motor_diff_max} apart)" if r.motor_tolerance else ""
     if r.first is None:
-        lines.append("  decisions: all the same as recorded")
+        lines.append("  decisions: all the same as recorded" + within)
     else:
         f = r.first
         lines.append(f"  decisions: {r.differing} of {r.ticks} ticks differ; first at t={f.t:.3f} s (tick {f.index}): "
-                     f"recorded {_brief(f.recorded)}, replayed {_brief(f.replayed)}")
+                     f"recorded {_brief(f.recorded)}, replayed {_brief(f.replayed)}{within}")
+        if r.detections_differ and not r.motor_tolerance:
+            lines.append("  (re-run detections differ from the live ones on JPEG frames: --motor-tolerance N or "
+                         "--detections recorded judge the behaviours without that)")
     for b in r.behaviours:
         if b.changed or b.errors or b.won_recorded != b.won_replayed:
             first = f", first at t={b.first.t:.3f} s (tick {b.first.index})" if b.first else ""
