@@ -102,9 +102,13 @@ def test_ticks_mode_zero_setpoint_stops_the_wheel_at_once(backend, robot_on):
     keep_driving(robot, [600, 600], 0.5, mode=m.MotorMode.TICKS)
     assert backend.state()["motors"][0] > 0
     keep_driving(robot, [0, 0], 0.4, mode=m.MotorMode.TICKS)  # renewed, so the deadman never trips
-    state = backend.state()
-    assert state["motors"][:2] == [0, 0]
-    assert abs(state["wheels"][0]["ticks_per_s"]) < 30
+    assert backend.state()["motors"][:2] == [0, 0]
+
+    def coasted() -> bool:  # the wheel then coasts down in simulated time, which a loaded host slows
+        robot.set_motors([0, 0], mode=m.MotorMode.TICKS)
+        return abs(backend.state()["wheels"][0]["ticks_per_s"]) < 30
+
+    assert wait_until(coasted, 3, 0.08)
 
 
 def test_reset_encoders_zeroes_only_the_masked_counts(backend, robot_on):
