@@ -25,7 +25,7 @@ import numpy as np
 
 from rovi.vision import masks
 from rovi.config.fields import opt
-from rovi.vision.base import ColorParams, Detection, as_bgr, register, size_field
+from rovi.vision.base import ColorParams, Detection, Style, canvas, put_label, register, size_field
 from rovi.vision.color import ColorBlob, ColorDetector
 
 
@@ -79,11 +79,12 @@ class AngleDetector(masks.ColorBased):
                                points=[(ax, ay), (bx, by)])]
 
     def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
-        out = as_bgr(frame).copy()
+        out = canvas(frame)
+        style = Style.of(out)
         for d in detections:
             if isinstance(d, AngleDetection):
                 (ax, ay), (bx, by) = d.points
-                cv2.arrowedLine(out, (round(ax), round(ay)), (round(bx), round(by)), (0, 255, 255), 2)
-                cv2.putText(out, f"{d.angle_deg:.1f} deg", (round(d.center[0]), round(d.center[1]) - 8),
-                            cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 255, 255), 2, cv2.LINE_AA)
+                cv2.arrowedLine(out, (round(ax), round(ay)), (round(bx), round(by)), (0, 255, 255), style.px(2))
+                put_label(out, d.detector, f"{d.angle_deg:.1f} deg", (0, 255, 255),
+                          (min(ax, bx), min(ay, by), abs(bx - ax), abs(by - ay)))
         return out

@@ -25,7 +25,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from rovi.vision.base import Detection, Detector, as_bgr, register
+from rovi.vision.base import Detection, Detector, Style, as_bgr, canvas, register
 from rovi.vision.calibration import Calibration, load_calibration
 from rovi.vision.quad import bbox_of, draw_outline
 from rovi.vision.scene_markers import APRILTAG_DICTS
@@ -214,24 +214,24 @@ class AprilTagDetector(Detector):
         return hamming, round(float(np.min(np.abs(inner - threshold))), 1)
 
     def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
-        out = as_bgr(frame).copy()
+        out = canvas(frame)
         camera = self._intrinsics(out.shape)
         for det in detections:
             if not isinstance(det, TagDetection) or det.corners is None:
                 continue
-            draw_outline(out, det.corners, det.label, (det.center[0] - 8, det.center[1] + 5))
             if det.pose is not None and camera is not None:
                 self._draw_pose(out, det.pose, *camera)
+            draw_outline(out, det.corners, det.detector, det.label)  # after the pose: the label stays on top
         return out
 
     def _draw_pose(self, out: np.ndarray, pose: TagPose, matrix: np.ndarray, dist: np.ndarray) -> None:
         rvec, tvec = np.array(pose.rvec), np.array(pose.tvec)
-        length = self.params.tag_size
+        length, width = self.params.tag_size, Style.of(out).px(2)
         if self._mesh is not None:
             from rovi.vision.wavefront import draw_mesh
 
             draw_mesh(out, self._mesh, rvec, tvec, matrix, dist)
-        cv2.drawFrameAxes(out, matrix, dist, rvec, tvec, length * 0.75, 2)
+        cv2.drawFrameAxes(out, matrix, dist, rvec, tvec, length * 0.75, width)
         if not self.params.cube or self._mesh is not None:
             return
         base = self._object
@@ -240,9 +240,9 @@ class AprilTagDetector(Detector):
         pts = pts.reshape(-1, 2).astype(np.int32)
         for i in range(4):
             j = (i + 1) % 4
-            cv2.line(out, tuple(pts[i]), tuple(pts[j]), (255, 128, 0), 2)
-            cv2.line(out, tuple(pts[i + 4]), tuple(pts[j + 4]), (0, 200, 255), 2)
-            cv2.line(out, tuple(pts[i]), tuple(pts[i + 4]), (0, 200, 255), 2)
+            cv2.line(out, tuple(pts[i]), tuple(pts[j]), (255, 128, 0), width)
+            cv2.line(out, tuple(pts[i + 4]), tuple(pts[j + 4]), (0, 200, 255), width)
+            cv2.line(out, tuple(pts[i]), tuple(pts[i + 4]), (0, 200, 255), width)
 
 
 _SUBPIX_STOP = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)

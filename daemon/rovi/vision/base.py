@@ -65,6 +65,128 @@ def as_bgr(frame: np.ndarray) -> np.ndarray:
     raise VisionError(f"frame shape {frame.shape} is not grey, BGR or BGRA")
 
 
+# Annotation style. The widths and text sizes every draw() uses were chosen on 640x480 frames; a
+# 4000x3000 photo needs them 6x larger to read the same, so they scale with the longer side.
+STYLE_SIDE = 640  # the longer side at which Style.px(n) == n
+LABEL_FONT = 0.5  # Hershey simplex scale of a label at STYLE_SIDE
+Rect = tuple[int, int, int, int]  # x, y, w, h in image pixels
+
+
+@dataclass(frozen=True, slots=True)
+class Style:
+    """Line widths, radii and text sizes for annotating one image: ``px(n)`` is ``n`` on a frame
+    whose longer side is 640 px, proportionally more on a larger one, never less than ``n``."""
+
+    scale: float = 1.0
+
+    @classmethod
+    def of(cls, image: np.ndarray) -> "Style":
+        h, w = image.shape[:2]
+        return cls(max(1.0, max(w, h) / STYLE_SIDE))
+
+    def px(self, base: float) -> int:
+        return max(round(base), round(base * self.scale))
+
+    def font(self, base: float = LABEL_FONT) -> float:
+        return base * self.scale
+
+
+# Where the labels of an annotated image are, by id() of the image: draw() calls chain through
+# the image alone (draw(draw(frame, a), b)), so the layout rides along with it for the next
+# detector's labels to keep clear of. An entry goes when its image is freed.
+_LABELS: dict[int, list[tuple[str, Rect]]] = {}
+
+
+def canvas(frame: np.ndarray) -> np.ndarray:
+    """A BGR copy of ``frame`` for draw() to mark, which keeps the labels already on ``frame``."""
+    out = as_bgr(frame).copy()
+    earlier = _LABELS.get(id(frame))
+    if earlier:
+        _labels_of(out).extend(earlier)
+    return out
+
+
+def labels_on(image: np.ndarray) -> list[tuple[str, Rect]]:
+    """``(detector, box)`` of every label put on ``image`` (and the images it was drawn from)."""
+    return list(_LABELS.get(id(image), ()))
+
+
+def _labels_of(image: np.ndarray) -> list[tuple[str, Rect]]:
+    key = id(image)
+    if key not in _LABELS:
+        import weakref
+
+        _LABELS[key] = []
+        weakref.finalize(image, _LABELS.pop, key, None)
+    return _LABELS[key]
+
+
+def put_label(out: np.ndarray, detector: str, text: str, colour: tuple[int, int, int] = (255, 255, 255),
+              near: Rect | tuple[float, float] | None = None) -> Rect:
+    """Write ``detector: text`` on a box filled with ``colour`` beside ``near`` (a detection's
+    bbox or a point), or in the status column at the top left when there is nothing to point
+    at; inside the image and clear of every label already on it. Returns the box."""
+    import cv2
+
+    style = Style.of(out)
+    h, w = out.shape[:2]
+    words = f"{detector}: {text}" if text else detector
+    scale, thick, pad = style.font(), style.px(1), style.px(3)
+    tw = cv2.getTextSize(words, cv2.FONT_HERSHEY_SIMPLEX, scale, thick)[0][0]
+    (_, th), base = cv2.getTextSize("Hg", cv2.FONT_HERSHEY_SIMPLEX, scale, thick)  # one height for every label
+    size = (tw + 2 * pad, th + base + 2 * pad)
+    if near is not None and len(near) == 2:
+        r = style.px(4)
+        near = (round(near[0]) - r, round(near[1]) - r, 2 * r, 2 * r)
+    placed = _labels_of(out)
+    box = _place(size, near, [b for _, b in placed], (w, h), style.px(2))
+    x, y, bw, bh = box
+    cv2.rectangle(out, (x, y), (x + bw - 1, y + bh - 1), colour, -1)
+    ink = (0, 0, 0) if 0.114 * colour[0] + 0.587 * colour[1] + 0.299 * colour[2] > 140 else (255, 255, 255)
+    cv2.putText(out, words, (x + pad, y + pad + th), cv2.FONT_HERSHEY_SIMPLEX, scale, ink, thick, cv2.LINE_AA)
+    placed.append((detector, box))
+    return box
+
+
+def _place(size: tuple[int, int], near: Rect | None, taken: list[Rect], image: tuple[int, int], gap: int) -> Rect:
+    """The free spot for a box of ``size`` nearest ``near``: above it, below it, beside it, then
+    rows further out, each kept inside the image; with no ``near``, the highest free spot of
+    the status column down the left edge."""
+    bw, bh = size
+    w, h = image
+    if near is None:
+        spots = [(gap, y) for y in sorted({gap, *(t[1] + t[3] + gap for t in taken)})]
+    else:
+        near = x, y, nw, nh = tuple(round(v) for v in near)
+        step, rows = bh + gap, 1 + h // (bh + gap)
+        spots = []
+        for k in range(rows):  # ring k: k rows further out; within a ring, above before below before beside
+            spots += [(x, y - bh - gap - k * step), (x, y + nh + gap + k * step)]
+            spots += [(sx, y + j * step) for j in (k, -k) for sx in (x + nw + gap, x - bw - gap)]
+    boxes = [(min(max(0, sx), max(0, w - bw)), min(max(0, sy), max(0, h - bh)), bw, bh) for sx, sy in spots]
+    if near is not None:
+        boxes.sort(key=lambda b: _gap(b, near))  # stable: the order above breaks ties
+
+    def clear(box: Rect, of: list[Rect]) -> bool:
+        return not any(_overlap(box, other) for other in of)
+
+    for box in boxes:  # a spot that hides neither an earlier label nor the thing it names
+        if clear(box, taken + ([near] if near is not None else [])):
+            return box
+    for box in boxes:
+        if clear(box, taken):
+            return box
+    return boxes[0]
+
+
+def _gap(a: Rect, b: Rect) -> int:
+    return max(0, b[0] - (a[0] + a[2]), a[0] - (b[0] + b[2]), b[1] - (a[1] + a[3]), a[1] - (b[1] + b[3]))
+
+
+def _overlap(a: Rect, b: Rect) -> bool:
+    return a[0] < b[0] + b[2] and b[0] < a[0] + a[2] and a[1] < b[1] + b[3] and b[1] < a[1] + a[3]
+
+
 def config_dir(locate, path: tuple[str, ...]) -> Path | None:
     """Folder of the config file ``locate`` points into, for files named relative to it."""
     if locate is None:

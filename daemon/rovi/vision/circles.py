@@ -35,7 +35,7 @@ import numpy as np
 
 from rovi.vision import masks
 from rovi.config.fields import opt
-from rovi.vision.base import ColorParams, Detection, as_bgr, register, size_field
+from rovi.vision.base import ColorParams, Detection, Style, canvas, put_label, register, size_field
 from rovi.vision.color import DRAW_BGR
 
 METHODS = {"alt": cv2.HOUGH_GRADIENT_ALT, "gradient": cv2.HOUGH_GRADIENT}
@@ -102,12 +102,15 @@ class CirclesDetector(masks.ColorBased):
         return found
 
     def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
-        out = as_bgr(frame).copy()
+        out = canvas(frame)
+        style = Style.of(out)
         for d in detections:
             if isinstance(d, CircleDetection) and d.center:
                 color = DRAW_BGR.get(d.color, (255, 0, 255))
-                cv2.circle(out, (round(d.center[0]), round(d.center[1])), round(d.radius), color, 2)
-                cv2.circle(out, (round(d.center[0]), round(d.center[1])), 2, color, -1)
+                (x, y), r = d.center, d.radius
+                cv2.circle(out, (round(x), round(y)), round(r), color, style.px(2))
+                cv2.circle(out, (round(x), round(y)), style.px(2), color, -1)
+                put_label(out, d.detector, f"{d.color} r={r:.0f}", color, (x - r, y - r, 2 * r, 2 * r))
         return out
 
 

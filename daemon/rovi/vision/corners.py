@@ -23,7 +23,7 @@ import numpy as np
 
 from rovi.vision import masks
 from rovi.config.fields import opt
-from rovi.vision.base import Detection, Detector, DetectorParams, as_bgr, register, size_field
+from rovi.vision.base import Detection, Detector, DetectorParams, Style, as_bgr, canvas, put_label, register, size_field
 
 _SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 20, 0.03)
 
@@ -73,8 +73,11 @@ class CornersDetector(Detector):
                 for i, (x, y) in enumerate(points.reshape(-1, 2))]
 
     def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
-        out = as_bgr(frame).copy()
-        for d in detections:
-            if isinstance(d, CornerDetection) and d.center:
-                cv2.circle(out, (round(d.center[0]), round(d.center[1])), 4, (0, 0, 255), 1, cv2.LINE_AA)
+        out = canvas(frame)
+        style = Style.of(out)
+        mine = [d for d in detections if isinstance(d, CornerDetection) and d.center]
+        for d in mine:
+            cv2.circle(out, (round(d.center[0]), round(d.center[1])), style.px(4), (0, 0, 255), style.px(1), cv2.LINE_AA)
+        if mine:  # one count for the lot: a label per corner would bury them
+            put_label(out, mine[0].detector, f"{len(mine)} found", (0, 0, 255))
         return out

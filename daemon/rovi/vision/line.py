@@ -35,7 +35,7 @@ import numpy as np
 from rovi.errors import VisionError
 from rovi.vision import masks, thresholds
 from rovi.config.fields import opt
-from rovi.vision.base import ColorParams, Detection, as_bgr, register
+from rovi.vision.base import ColorParams, Detection, Style, as_bgr, canvas, put_label, register
 
 SEED_STRIPS = [[0.90, 0.92, 0.7], [0.78, 0.80, 0.2], [0.66, 0.68, 0.1]]
 
@@ -140,16 +140,17 @@ class LineDetector(masks.ColorBased):
         return x, y + y0
 
     def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
-        out = as_bgr(frame).copy()
+        out = canvas(frame)
+        style = Style.of(out)
         h, w = out.shape[:2]
         for d in detections:
             if not isinstance(d, LineDetection):
                 continue
             for c in d.strips:
                 if c is not None:
-                    cv2.circle(out, (round(c[0]), round(c[1])), 5, (0, 0, 255), -1)
+                    cv2.circle(out, (round(c[0]), round(c[1])), style.px(5), (0, 0, 255), -1)
             if d.center is not None:
-                cv2.line(out, (w // 2, h), (round(d.center[0]), round(d.center[1])), (0, 255, 255), 2)
-            text = "line lost" if d.lost else f"{d.deflection_deg:+.1f} deg"
-            cv2.putText(out, text, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.65, (0, 255, 255), 2, cv2.LINE_AA)
+                cv2.line(out, (w // 2, h), (round(d.center[0]), round(d.center[1])), (0, 255, 255), style.px(2))
+            text = "lost" if d.lost else f"{d.deflection_deg:+.1f} deg"
+            put_label(out, d.detector, text, (0, 255, 255), None if d.lost else d.center)
         return out

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from rovi.errors import VisionError
-from rovi.vision.base import Detection, Detector, as_bgr, register
+from rovi.vision.base import Detection, Detector, as_bgr, canvas, register
 from rovi.vision.quad import bbox_of, draw_outline
 
 Corners = tuple[tuple[float, float], tuple[float, float], tuple[float, float], tuple[float, float]]
@@ -246,12 +246,10 @@ class QRDetector(Detector):
         return []
 
     def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
-        out = as_bgr(frame).copy()
+        out = canvas(frame)
         for det in detections:
-            if not isinstance(det, QRDetection) or det.corners is None:
-                continue
-            x, y = det.corners[0]
-            draw_outline(out, det.corners, printable(det.label, 40), (x, max(12.0, y - 6)))
+            if isinstance(det, QRDetection) and det.corners is not None:
+                draw_outline(out, det.corners, det.detector, printable(det.label, 40))
         return out
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from rovi.vision.base import Style, put_label
+
 
 def bbox_of(points: np.ndarray) -> tuple[int, int, int, int]:
     """Smallest whole-pixel ``(x, y, w, h)`` that holds every point."""
@@ -14,9 +16,10 @@ def bbox_of(points: np.ndarray) -> tuple[int, int, int, int]:
     return int(x0), int(y0), int(x1 - x0), int(y1 - y0)
 
 
-def draw_outline(out: np.ndarray, corners, label: str, at: tuple[int, int], colour=(0, 255, 0)) -> None:
-    """The outline, a dot on the first (symbol top-left) corner and an ASCII label at ``at``."""
+def draw_outline(out: np.ndarray, corners, detector: str, label: str, colour=(0, 255, 0)) -> None:
+    """The outline, a dot on the first (symbol top-left) corner and ``detector: label`` (ASCII) beside it."""
+    style = Style.of(out)
     pts = np.array(corners, dtype=np.int32).reshape(-1, 1, 2)
-    cv2.polylines(out, [pts], True, colour, 2)
-    cv2.circle(out, (int(pts[0, 0, 0]), int(pts[0, 0, 1])), 4, (0, 0, 255), -1)
-    cv2.putText(out, label, (int(at[0]), int(at[1])), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 0, 255), 1, cv2.LINE_AA)
+    cv2.polylines(out, [pts], True, colour, style.px(2))
+    cv2.circle(out, (int(pts[0, 0, 0]), int(pts[0, 0, 1])), style.px(4), (0, 0, 255), -1)
+    put_label(out, detector, label, colour, bbox_of(corners))

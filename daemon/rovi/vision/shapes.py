@@ -44,7 +44,7 @@ import numpy as np
 
 from rovi.config.fields import opt
 from rovi.vision import masks
-from rovi.vision.base import ColorParams, Detection, as_bgr, register, size_field
+from rovi.vision.base import ColorParams, Detection, Style, as_bgr, canvas, put_label, register, size_field
 from rovi.vision.color import DRAW_BGR
 
 NAMES = {3: "triangle", 4: "quadrilateral", 5: "pentagon", 6: "hexagon"}
@@ -177,14 +177,14 @@ class ShapesDetector(masks.ColorBased):
         return out
 
     def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
-        out = as_bgr(frame).copy()
+        out = canvas(frame)
+        style = Style.of(out)
         for d in detections:
             if isinstance(d, ShapeDetection) and d.center:
                 color = DRAW_BGR.get(d.color, EDGE_COLORS.get(d.color, (255, 0, 255)))
                 pts = np.round(np.array(d.vertices)).astype(np.int32)
-                cv2.polylines(out, [pts], True, color, 2)
-                cv2.putText(out, d.shape, (round(d.center[0]) - 30, round(d.center[1])), cv2.FONT_HERSHEY_SIMPLEX,
-                            0.5, (255, 255, 255), 1, cv2.LINE_AA)
+                cv2.polylines(out, [pts], True, color, style.px(2))
+                put_label(out, d.detector, f"{d.color} {d.shape}", color, d.bbox or d.center)
         return out
 
 

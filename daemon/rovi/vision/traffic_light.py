@@ -34,7 +34,8 @@ import numpy as np
 
 from rovi.vision import masks
 from rovi.config.fields import opt
-from rovi.vision.base import Detection, Detector, DetectorParams, as_bgr, kernel, register, size_field
+from rovi.vision.base import (Detection, Detector, DetectorParams, Style, as_bgr, canvas, kernel, put_label, register,
+                              size_field)
 
 DRAW = {"red": (0, 0, 255), "yellow": (0, 220, 255), "green": (0, 200, 0), "off": (128, 128, 128)}
 
@@ -104,14 +105,15 @@ class TrafficLightDetector(Detector):
             area / sum(a for a, _ in lamps.values()), lamps={n: a for n, (a, _) in lamps.items()})]
 
     def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
-        out = as_bgr(frame).copy()
+        out = canvas(frame)
+        style = Style.of(out)
         for d in detections:
             if isinstance(d, TrafficLightDetection):
+                colour = DRAW.get(d.label, (255, 0, 255))
                 if d.bbox:
                     x, y, w, h = d.bbox
-                    cv2.rectangle(out, (x, y), (x + w, y + h), DRAW.get(d.label, (255, 0, 255)), 2)
-                cv2.putText(out, f"light: {d.label} {d.confidence:.2f}", (10, 48), cv2.FONT_HERSHEY_SIMPLEX, 0.65,
-                            DRAW.get(d.label, (255, 0, 255)), 2, cv2.LINE_AA)
+                    cv2.rectangle(out, (x, y), (x + w, y + h), colour, style.px(2))
+                put_label(out, d.detector, f"{d.label} {d.confidence:.2f}", colour, d.bbox)
         return out
 
 

@@ -31,7 +31,7 @@ import numpy as np
 from rovi.vision import masks
 from rovi.vision.angle import blob_detector
 from rovi.config.fields import opt
-from rovi.vision.base import ColorParams, Detection, as_bgr, register, size_field
+from rovi.vision.base import ColorParams, Detection, Style, canvas, put_label, register, size_field
 from rovi.vision.color import DRAW_BGR, ColorBlob
 
 
@@ -84,9 +84,12 @@ class TrailDetector(masks.ColorBased):
                                points=points, ages_s=[now - t for t, _, _ in self.history], length_px=length)]
 
     def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
-        out = as_bgr(frame).copy()
+        out = canvas(frame)
+        style = Style.of(out)
         for d in detections:
             if isinstance(d, TrailDetection) and len(d.points) > 1:
+                colour = DRAW_BGR.get(d.label, (255, 0, 255))
                 pts = np.round(np.array(d.points)).astype(np.int32)
-                cv2.polylines(out, [pts], False, DRAW_BGR.get(d.label, (255, 0, 255)), 2)
+                cv2.polylines(out, [pts], False, colour, style.px(2))
+                put_label(out, d.detector, f"{d.label} {d.length_px:.0f} px", colour, d.points[-1])
         return out

@@ -30,7 +30,7 @@ import numpy as np
 
 from rovi.vision import masks
 from rovi.config.fields import opt
-from rovi.vision.base import ColorParams, Detection, as_bgr, register, size_field
+from rovi.vision.base import ColorParams, Detection, Style, canvas, put_label, register, size_field
 from rovi.vision.color import DRAW_BGR
 
 
@@ -92,12 +92,14 @@ class WatershedDetector(masks.ColorBased):
         return found
 
     def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
-        out = as_bgr(frame).copy()
+        out = canvas(frame)
+        style = Style.of(out)
         for d in detections:
             if isinstance(d, WatershedDetection) and d.bbox:
+                colour = DRAW_BGR.get(d.label, (255, 0, 255))
                 x, y, w, h = d.bbox
-                cv2.rectangle(out, (x, y), (x + w, y + h), DRAW_BGR.get(d.label, (255, 0, 255)), 2)
-                cv2.putText(out, str(d.index + 1), (x + 3, y + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1)
+                cv2.rectangle(out, (x, y), (x + w, y + h), colour, style.px(2))
+                put_label(out, d.detector, f"{d.label} {d.index + 1}/{d.count}", colour, d.bbox)
         return out
 
 
