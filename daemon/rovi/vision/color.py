@@ -36,7 +36,7 @@ import numpy as np
 
 from rovi.vision import masks, thresholds
 from rovi.config.fields import opt
-from rovi.vision.base import ColorParams, Detection, as_bgr, register, size_field
+from rovi.vision.base import ColorParams, Detection, Style, canvas, put_label, register, size_field
 from rovi.vision.tracking import Tracker, id_source
 
 DRAW_BGR = {"red": (0, 0, 255), "green": (0, 200, 0), "blue": (255, 0, 0), "yellow": (0, 220, 255),
@@ -124,17 +124,16 @@ class ColorDetector(masks.ColorBased):
                          frames=len(self.window))
 
     def draw(self, frame: np.ndarray, detections: list[Detection]) -> np.ndarray:
-        out = as_bgr(frame).copy()
+        out = canvas(frame)
+        style = Style.of(out)
         for d in detections:
             if isinstance(d, ColorBlob):
                 color = DRAW_BGR.get(d.color, (255, 0, 255))
                 x, y, r = d.circle
-                cv2.circle(out, (round(x), round(y)), max(1, round(r)), color, 2)
-                cv2.putText(out, f"{d.color} #{d.track_id}", (round(x - r), round(y - r) - 4),
-                            cv2.FONT_HERSHEY_SIMPLEX, 0.5, color, 1, cv2.LINE_AA)
+                cv2.circle(out, (round(x), round(y)), max(1, round(r)), color, style.px(2))
+                put_label(out, d.detector, f"{d.color} #{d.track_id}", color, (x - r, y - r, 2 * r, 2 * r))
             elif isinstance(d, ColorVote):
-                cv2.putText(out, f"Color: {d.label}", (10, out.shape[0] - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.65,
-                            DRAW_BGR.get(d.label, (0, 0, 0)), 2, cv2.LINE_AA)
+                put_label(out, d.detector, f"vote {d.label}", DRAW_BGR.get(d.label, (0, 0, 0)))
         return out
 
 
