@@ -56,6 +56,7 @@ class _File:
 
         self.path = path
         self.opened = time.monotonic()
+        self.messages = self.images = 0
         self._f = open(path, "wb")
         try:
             self.writer = Writer(self._f, chunk_size=CHUNK_BYTES, compression=CompressionType[cfg.compression.upper()])
@@ -73,6 +74,8 @@ class _File:
             raise
 
     def write(self, topic: str, ns: int, data: bytes) -> None:
+        self.messages += 1
+        self.images += topic == ch.IMAGE
         self.seq[topic] += 1
         self.writer.add_message(self.channel[topic], ns, data, ns, self.seq[topic])
 
@@ -84,8 +87,10 @@ class _File:
         self.writer.flush()
 
     def finish(self, stats: RecordStats) -> int:
-        self.writer.add_metadata(ch.META_RECORD, {k: str(v) for k, v in stats.to_json().items()
-                                                  if k in ("messages", "images", "dropped", "images_skipped")})
+        # this file's messages and images; what the run dropped so far (queue full, images skipped)
+        self.writer.add_metadata(ch.META_RECORD, {"messages": str(self.messages), "images": str(self.images),
+                                                  "dropped": str(stats.dropped),
+                                                  "images_skipped": str(stats.images_skipped)})
         self.writer.finish()
         size = self._f.tell()
         self._f.close()

@@ -1,0 +1,87 @@
+"""The recorder on its own: a full queue drops and counts, files split and the oldest go, a summary per file."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+from mcap.reader import make_reader
+
+from rovi.capture import Frame
+from rovi.config.schema import RecordConfig
+from rovi.link import messages as m
+from rovi.link.framing import Frame as LinkFrame
+from rovi.motion.arbiter import Decision
+from rovi.motion.behaviour import Perception
+from rovi.motion.kinematics import Twist, WheelCommand
+from rovi.record import channels as ch
+from rovi.record.writer import IMAGES_IN_FLIGHT, Recorder
+
+DECISION = Decision("none", Twist(), WheelCommand((0.0, 0.0)), (0, 0))
+
+
+def feed(rec: Recorder, ticks: int, t0: float = 100.0, hz: float = 30.0, noise: bool = True) -> None:
+    rng = np.random.default_rng(0)
+    for i in range(ticks):
+        t = t0 + i / hz
+        image = rng.integers(0, 255, (120, 160, 3), dtype=np.uint8) if noise else np.zeros((120, 160, 3), np.uint8)
+        rec.tick(Perception(t=t, frame_t=t, frame_size=(160, 120)), Frame(image, t, i), [], (), DECISION,
+                 {"decide": 0.1}, True, True)
+
+
+def test_a_full_queue_drops_and_counts_and_never_waits(tmp_path):
+    """The writer thread is not started: a stalled disk. The feeders go on without waiting."""
+    rec = Recorder(RecordConfig(path=str(tmp_path / "x.mcap"), queue=16, image_fps=1000.0), {})
+    feed(rec, 40)
+    for seq in range(10):
+        rec.tx(m.SetMotors(mode=0, values=(1, 1)), seq, 1.0)
+    assert rec._q.qsize() == 16
+    assert rec.stats.dropped == 40 + 10 - 16
+    # the frames the queue holds are bounded by IMAGES_IN_FLIGHT, not by the queue's length
+    held = sum(1 for item in list(rec._q.queue) if item[0] == "tick" and item[3] is not None)
+    assert held == IMAGES_IN_FLIGHT and rec.stats.images_skipped == 40 - IMAGES_IN_FLIGHT
+
+
+def test_splits_by_size_keeps_the_newest_files_each_with_its_summary(tmp_path):
+    cfg = RecordConfig(path=str(tmp_path / "run.mcap"), image_fps=1000.0, jpeg_quality=95, split_mb=0.15, keep_files=2,
+                       compression="none", flush_s=0.1)
+    rec = Recorder(cfg, {ch.META_ROVI: {"version": "test"}}).start()
+    for chunk in range(12):  # in steps, so the writer keeps up and nothing is dropped
+        feed(rec, 10, t0=100.0 + chunk)
+        while rec._q.qsize():
+            time.sleep(0.01)
+    stats = rec.close()
+    assert stats.error == "" and stats.dropped == 0
+    names = [p.rsplit("/", 1)[1] for p in stats.files]
+    assert names[:3] == ["run-0001.mcap", "run-0002.mcap", "run-0003.mcap"] and len(names) >= 4
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert left == names[-2:]  # keep_files 2: the oldest deleted as the next began
+    assert sorted(p.rsplit("/", 1)[1] for p in stats.deleted) == names[:-2]
+    for name in left:
+        with open(tmp_path / name, "rb") as f:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            assert summary is not None and summary.statistics.message_count > 0  # finished, not cut
+            meta = {md.name: md.metadata for md in reader.iter_metadata()}
+            assert meta[ch.META_ROVI] == {"version": "test"}  # the metadata again in every split file
+            images = sum(1 for _ in reader.iter_messages(topics=[ch.IMAGE]))
+            assert images > 0 and int(meta[ch.META_RECORD]["images"]) == images  # this file's own count
+
+
+def test_acks_pair_with_commands_explicit_cumulative_and_timeout(tmp_path):
+    path = tmp_path / "link.mcap"
+    rec = Recorder(RecordConfig(path=str(path)), {}).start()
+    for seq in (1, 2, 3, 4):
+        rec.tx(m.SetMotors(mode=0, values=(seq, seq)), seq, 1.0 + seq / 100)
+    rec.rx(LinkFrame(3, m.Ack(cmd_seq=2, result=m.Result.RANGE)), 1.1)  # refused, then cumulative up to 3
+    rec.rx(LinkFrame(3, m.Encoders(t_us=5, wheels=(m.EncodersWheel(1, 2),))), 1.2)
+    rec.link_event("link_down", "gone")  # 3 and 4 never acked
+    rec.close()
+    with open(path, "rb") as f:
+        got = [(c.topic, json.loads(msg.data)) for _, c, msg in make_reader(f).iter_messages()]
+    acks = [(b["seq"], b["type"], b["result"]) for topic, b in got if topic == ch.LINK_ACK]
+    assert acks == [(2, "SET_MOTORS", "range"), (1, "SET_MOTORS", "ok"), (3, "SET_MOTORS", "timeout"),
+                    (4, "SET_MOTORS", "timeout")]
+    rx = [b for topic, b in got if topic == ch.LINK_RX]
+    assert rx == [{"t": 1.2, "type": "ENCODERS", "fields": {"t_us": 5, "wheels": [{"count": 1, "ticks_per_s": 2}]}}]
