@@ -42,6 +42,10 @@ install:
 	  install -D -m 0644 $(CONFIG) /etc/rovi/rovi.yaml; \
 	fi
 	install -D -m 0644 systemd/rovi.service /etc/systemd/system/rovi.service
+	@# the network the config needs (the fleet's broker, docs/fleet.md); with the fleet off it opens nothing
+	mkdir -p /etc/systemd/system/rovi.service.d
+	/usr/local/bin/rovi check -c /etc/rovi/rovi.yaml --unit-dropin > /etc/systemd/system/rovi.service.d/fleet.conf.new
+	mv /etc/systemd/system/rovi.service.d/fleet.conf.new /etc/systemd/system/rovi.service.d/fleet.conf
 	install -D -m 0644 systemd/99-rovi.rules /etc/udev/rules.d/99-rovi.rules
 	@if ! command -v udevadm >/dev/null; then \
 	  echo "udevadm not found (no udev here): the rules are in /etc/udev/rules.d/99-rovi.rules but not loaded," \

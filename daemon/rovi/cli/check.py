@@ -13,6 +13,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                             "or the link: exit 0 with a one-line summary, or exit 2 with every problem as "
                             "file:line: key: what is wrong.")
     parser.add_argument("-c", "--config", default=DEFAULT_PATH, help=f"config file (default {DEFAULT_PATH})")
+    parser.add_argument("--unit-dropin", action="store_true",
+                        help="instead of the summary, print the rovi.service drop-in that opens the network the "
+                             "config needs (the fleet's broker; nothing when the fleet is off): docs/fleet.md")
     parser.set_defaults(func=_check)
 
 
@@ -20,6 +23,11 @@ def _check(args: argparse.Namespace) -> int:
     from rovi.config import load_config
 
     config = load_config(args.config)  # ConfigError -> exit 2 with every problem (rovi.cli.main)
+    if args.unit_dropin:
+        from rovi.control.fleet_unit import unit_dropin
+
+        print(unit_dropin(config), end="")
+        return 0
     print(f"{args.config}: ok ({len(config.detectors)} detectors, {len(config.behaviours)} behaviours, "
           f"camera {config.camera.source}, link {config.link.port})")
     return 0

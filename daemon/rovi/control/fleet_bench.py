@@ -117,6 +117,7 @@ class RobotProcess:
 
     def __init__(self, folder: Path, robot_id: str, config: str):
         self.id = robot_id
+        self.terminated = False
         path = Path(folder) / f"{robot_id}.yaml"
         path.write_text(config)
         self.log_path = Path(folder) / f"{robot_id}.log"
@@ -127,10 +128,13 @@ class RobotProcess:
     def signal(self, sig: int) -> None:
         if self.proc.poll() is None:
             os.kill(self.proc.pid, sig)
+            self.terminated = self.terminated or sig == signal.SIGTERM
 
     def stop(self, timeout: float = 10.0) -> int:
+        """SIGTERM (once: a second one late in the interpreter's exit would kill it), then SIGKILL after timeout."""
         self.signal(signal.SIGCONT)  # a frozen one must run to act on SIGTERM
-        self.signal(signal.SIGTERM)
+        if not self.terminated:
+            self.signal(signal.SIGTERM)
         try:
             return self.proc.wait(timeout)
         except subprocess.TimeoutExpired:
