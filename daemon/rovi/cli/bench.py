@@ -19,6 +19,7 @@ TARGETS = {
     "qr": ("rovi.vision.qr_bench", ()),
     "pid": ("rovi.link.pid_bench", ()),
     "fleet": ("rovi.control.fleet_bench", ("frames",)),
+    "record": ("rovi.record.bench", ("frames",)),
 }
 MIN_FRAMES = {"pipeline": 1000}  # fewer frames than this give no stable percentile
 

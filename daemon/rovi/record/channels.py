@@ -137,23 +137,32 @@ def stamp(ns: int) -> dict[str, int]:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
+_FIELDS: dict[type, tuple[str, ...]] = {}  # dataclass -> its field names (dataclasses.fields is slow per call)
+
+
 def plain(value: Any) -> Any:
     """JSON-able copy of dataclasses, enums, tuples and numpy scalars/arrays (NaN/inf become None, other objects
-    their str)."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    their str). On the recorder's thread for every message: the common types are tested first."""
+    kind = type(value)
+    if kind is str or kind is int or kind is bool or value is None:
+        return value
+    if kind is float:
+        return value if math.isfinite(value) else None
+    if kind is tuple or kind is list:
+        return [plain(v) for v in value]
+    names = _FIELDS.get(kind)
+    if names is None and dataclasses.is_dataclass(value) and not isinstance(value, type):
+        names = _FIELDS[kind] = tuple(f.name for f in dataclasses.fields(value))
+    if names is not None:
+        return {n: plain(getattr(value, n)) for n in names}
     if isinstance(value, dict):
         return {str(k): plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [plain(v) for v in value]
     if isinstance(value, enum.Enum):
-        return value.value
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
+        return plain(value.value)
+    if isinstance(value, (int, float, str)):  # subclasses (IntEnum handled above, numpy float64)
+        return plain(kind.__mro__[1](value) if kind.__mro__[1] in (int, float, str) else float(value))
     if hasattr(value, "tolist"):  # numpy
         return plain(value.tolist())
-    if value is None or isinstance(value, (str, int)):
-        return value
     return str(value)  # a Path, a compiled threshold table...: its text, never a failed recording
 
 
