@@ -163,3 +163,22 @@ def test_motor_tolerance_allows_small_differences_of_the_same_decision_only():
     assert not same_decision(rec, near) and same_decision(rec, near, 2) and not same_decision(rec, near, 1)
     assert not same_decision(rec, {**near, "source": "avoid"}, 100)  # another behaviour won: never the same
     assert not same_decision(rec, {**near, "stop": True}, 100)
+
+
+def test_progress_bar_only_on_a_terminal():
+    import os
+
+    from rovi.cli.replay import Progress
+
+    master, slave = os.openpty()
+    read_end, write_end = os.pipe()
+    with os.fdopen(slave, "w") as tty, os.fdopen(write_end, "w") as pipe:
+        on_tty, on_pipe = Progress(tty), Progress(pipe)
+        for bar in (on_tty, on_pipe):
+            bar(0.5, 20)
+            bar.done()
+    shown = os.read(master, 4096).decode()
+    os.close(master)
+    with os.fdopen(read_end) as f:
+        assert f.read() == ""
+    assert "replay [" in shown and "50%" in shown and "20 ticks" in shown
