@@ -110,7 +110,13 @@ class Frames:
         return out
 
     def annotate(self, latest) -> np.ndarray:
+        from rovi.vision.base import put_label
+
         out = latest.image.copy()
+        decision = self.core.pipeline.decision
+        # first, at the top of the status column: the detectors' own status labels stack below it
+        put_label(out, "console", f"{self.core.state()}  {decision.source if decision else 'none'}  seq {latest.seq}",
+                  (40, 40, 40))
         for d in list(self.core.daemon.pool.detectors):
             mine = [x for x in latest.detections if x.detector == d.name]
             if mine:
@@ -118,9 +124,6 @@ class Frames:
                     out = d.draw(out, mine)
                 except Exception:  # a detector's drawing must not end the stream
                     pass
-        decision = self.core.pipeline.decision
-        text = f"{self.core.state()}  {decision.source if decision else 'none'}  seq {latest.seq}"
-        cv2.putText(out, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
         return out
 
 
