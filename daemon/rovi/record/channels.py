@@ -35,7 +35,9 @@ CAMERA_FRAME, ODOM_FRAME, BASE_FRAME = "camera", "odom", "base_link"
 MESSAGE_ENCODING, SCHEMA_ENCODING = "json", "jsonschema"
 META_CONFIG, META_FIRMWARE, META_ROVI = "config", "firmware", "rovi"  # MCAP metadata records, at start
 META_RECORD = "record"  # at the end of each file: its messages and images, what the run dropped so far
-CONFIG_YAML, CONFIG_PATH = "yaml", "path"  # the config record's keys: the effective YAML, the file it came from
+# the config record's keys: the config file's text as loaded (what replay re-loads), the file it came from,
+# and the typed config as the daemon ran it (overrides such as --record or a scenario's backend included)
+CONFIG_YAML, CONFIG_PATH, CONFIG_EFFECTIVE = "yaml", "path", "effective"
 STAGES = ("wait", "detect", "decide", "send", "total")
 ACK_TIMEOUT = "timeout"
 
@@ -167,7 +169,8 @@ def plain(value: Any) -> Any:
 
 
 def image(jpeg: bytes, ns: int) -> dict[str, Any]:
-    """``ns``: the log_time of the image message, the same as its tick's (replay pairs them by it)."""
+    """``ns``: the header timestamp, the frame's capture time (its annotations carry the same). The message's
+    log_time is its tick's (replay pairs them by it)."""
     return {"timestamp": stamp(ns), "frame_id": CAMERA_FRAME, "format": "jpeg",
             "data": base64.b64encode(jpeg).decode("ascii")}
 

@@ -50,8 +50,8 @@ def metadata(config, identify) -> dict[str, dict[str, str]]:
     except OSError:
         text = ""
     meta = {
-        ch.META_CONFIG: {"path": str(config.source), "yaml": text,
-                         "effective": yaml.safe_dump(effective_config(config), sort_keys=False)},
+        ch.META_CONFIG: {ch.CONFIG_PATH: str(config.source), ch.CONFIG_YAML: text,
+                         ch.CONFIG_EFFECTIVE: yaml.safe_dump(effective_config(config), sort_keys=False)},
         ch.META_ROVI: {"version": rovi.__version__, "host": socket.gethostname(), "python": platform.python_version(),
                        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                        "protocol_version": str(m.PROTOCOL_VERSION), "schema_hash": f"0x{m.SCHEMA_HASH:08x}"},
