@@ -226,11 +226,12 @@ class AprilTagDetector(Detector):
 
     def _draw_pose(self, out: np.ndarray, pose: TagPose, matrix: np.ndarray, dist: np.ndarray) -> None:
         rvec, tvec = np.array(pose.rvec), np.array(pose.tvec)
-        length, width = self.params.tag_size, Style.of(out).px(2)
+        style = Style.of(out)
+        length, width = self.params.tag_size, style.px(2)
         if self._mesh is not None:
             from rovi.vision.wavefront import draw_mesh
 
-            draw_mesh(out, self._mesh, rvec, tvec, matrix, dist)
+            draw_mesh(out, self._mesh, rvec, tvec, matrix, dist, edge=style.px(1))
         cv2.drawFrameAxes(out, matrix, dist, rvec, tvec, length * 0.75, width)
         if not self.params.cube or self._mesh is not None:
             return

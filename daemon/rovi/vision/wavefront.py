@@ -72,8 +72,8 @@ def _index(token: str, count: int) -> int:
 
 
 def draw_mesh(out: np.ndarray, mesh: Mesh, rvec: np.ndarray, tvec: np.ndarray, camera: np.ndarray,
-              dist: np.ndarray, colour: tuple[int, int, int] = (60, 170, 255)) -> None:
-    """Draw ``mesh`` (already in the pose's frame and units) onto ``out`` in place."""
+              dist: np.ndarray, colour: tuple[int, int, int] = (60, 170, 255), edge: int = 1) -> None:
+    """Draw ``mesh`` (already in the pose's frame and units) onto ``out`` in place, its edges ``edge`` px wide."""
     rotation, _ = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))
     in_camera = mesh.vertices @ rotation.T + np.asarray(tvec, dtype=np.float64).reshape(1, 3)
     if np.any(in_camera[:, 2] <= 1e-6):
@@ -92,4 +92,4 @@ def draw_mesh(out: np.ndarray, mesh: Mesh, rvec: np.ndarray, tvec: np.ndarray, c
                                 if norm > 0 else 0.0)
         poly = np.round(pixels[face] * 16).astype(np.int32)  # 4 fractional bits
         cv2.fillPoly(out, [poly], tuple(float(c) for c in base * light), cv2.LINE_AA, 4)
-        cv2.polylines(out, [poly], True, (40, 40, 40), 1, cv2.LINE_AA, 4)
+        cv2.polylines(out, [poly], True, (40, 40, 40), edge, cv2.LINE_AA, 4)
