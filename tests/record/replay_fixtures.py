@@ -68,9 +68,15 @@ def sonar_mm(k: int, ticks: int) -> int:
 
 
 def record_run(path: Path, ticks: int = 60, kp: float = 1.5, frame_every: int = 1, image_every: int = 1,
-               chunk_size: int = 16 * 1024, finish: bool = True) -> list[dict]:
+               chunk_size: int = 16 * 1024, finish: bool = True, estop: range = range(0),
+               disabled: range = range(0)) -> list[dict]:
     """Run and record ``ticks`` ticks; a frame on every ``frame_every``-th, an image on every ``image_every``-th frame.
-    Returns the tick bodies written. ``finish=False`` leaves the file as a killed recorder would (no summary)."""
+    Returns the tick bodies written. ``finish=False`` leaves the file as a killed recorder would (no summary).
+    With the control core's gate first in the list (``control``, e-stopped on the ``estop`` ticks) and
+    color_track left out on the ``disabled`` ticks (rovi ctl disable), when either is given."""
+    from rovi.control.core import Gate
+
+    gate = Gate() if estop or disabled else None
     cfg = load_text(config_text(kp), str(path.with_suffix(".yaml")))
     pool = DetectorPool(cfg.detectors, workers=1)
     arbiter = Arbiter(cfg.robot, cfg.pid, 4, make_kinematics(cfg.robot))
@@ -107,7 +113,11 @@ def record_run(path: Path, ticks: int = 60, kp: float = 1.5, frame_every: int = 
         p = Perception(t=t, frame_t=latest[0] if latest else None, frame_size=latest[1] if latest else None,
                        detections=latest[2] if fresh else (), vision_ok=fresh, sonar_mm=sonar_mm(k, ticks),
                        sonar_t=t, sonar_expected=True, pose=pose)
-        proposals = [(b.name, b.propose(p)) for b in cfg.behaviours]
+        running = [b for b in cfg.behaviours if not (k in disabled and b.name == "color_track")]
+        if gate is not None:
+            gate.estop = k in estop
+            running.insert(0, gate)
+        proposals = [(b.name, b.propose(p)) for b in running]
         decision = arbiter.decide([prop for _, prop in proposals], t)
         body = channels.tick(p, frame_seq, dets, image_recorded, True, proposals, decision,
                              {"wait": 10.0, "detect": 1.0, "decide": 0.1, "send": 0.1, "total": 11.2})

@@ -182,3 +182,15 @@ def test_progress_bar_only_on_a_terminal():
     with os.fdopen(read_end) as f:
         assert f.read() == ""
     assert "replay [" in shown and "50%" in shown and "20 ticks" in shown
+
+
+def test_control_gate_and_disabled_behaviours_replay_as_recorded(tmp_path):
+    """An e-stop (the control core's gate) and a behaviour disabled for a while are inputs, not config."""
+    path = tmp_path / "ctl.mcap"
+    bodies = record_run(path, 30, estop=range(5, 9), disabled=range(12, 24))
+    assert {bodies[k]["decision"]["source"] for k in range(5, 9)} == {"estop"}
+    assert all("color_track" not in {p["behaviour"] for p in bodies[k]["proposals"]} for k in range(12, 24))
+    result = replay(str(path))
+    assert result.differing == 0, result.first
+    gate = next(b for b in result.behaviours if b.name == "control")
+    assert gate.changed == 0 and gate.won_replayed == 0  # it proposes as "estop"

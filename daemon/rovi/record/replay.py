@@ -34,8 +34,9 @@ import numpy as np
 from rovi.config import Config, load_config, load_text
 from rovi.errors import ConfigError, RecordError
 from rovi.motion.arbiter import Arbiter, Decision
-from rovi.motion.behaviour import Behaviour, Perception, Proposal
+from rovi.motion.behaviour import Beep, Behaviour, Perception, Proposal, SonarLight
 from rovi.motion.kinematics import make_kinematics
+from rovi.motion.odometry import Goal
 from rovi.record import channels
 from rovi.record.reader import Recording, TickRecord
 from rovi.vision.base import Detection
@@ -142,13 +143,15 @@ def decode_image(data: bytes) -> np.ndarray:
 class Replayer:
     """The pipeline's decision path, fed from recorded ticks (``step``), with nothing that reads a clock."""
 
-    def __init__(self, config: Config, motor_channels: int = 4):
+    def __init__(self, config: Config, motor_channels: int = 4, recorded_names: set[str] | None = None):
         self.config = config
         self.detectors = list(config.detectors)
         for det in self.detectors:
             det.prepare()
         self.pool = DetectorPool(self.detectors, workers=1)  # inline: same result, no thread hand-offs
         self.behaviours: list[Behaviour] = list(config.behaviours)
+        self._by_name = {b.name: b for b in self.behaviours}
+        self.recorded_names = recorded_names if recorded_names is not None else set(self._by_name)
         for b in self.behaviours:
             if hasattr(b, "enable_print"):  # report: no JSON lines on stdout during a replay
                 b.printing = False
@@ -170,6 +173,18 @@ class Replayer:
         self._detect_t = frame_t + wait_ms / 1000 if frame_t is not None and wait_ms is not None else body["t"]
         return self.pool.run(image).detections
 
+    def _this_tick(self, body: dict[str, Any]) -> list[tuple[str, Behaviour | None, dict | None]]:
+        """(name, behaviour to run or None, recorded proposal) in the order the pipeline ran them this tick.
+
+        The control core changes that list live (``rovi ctl enable/disable``) and puts its gate first
+        (``control``: run off, e-stop): a recorded name with no behaviour in the config is an input, its
+        recorded proposal replayed as it was; a config behaviour the recording never ran (new with -c)
+        runs every tick, after the recorded ones."""
+        recorded = [(p["behaviour"], p["proposal"]) for p in body.get("proposals") or ()]
+        out = [(name, self._by_name.get(name), prop) for name, prop in recorded]
+        out.extend((b.name, b, None) for b in self.behaviours if b.name not in self.recorded_names)
+        return out
+
     def step(self, body: dict[str, Any], detections: list[Detection] | None) -> tuple[Decision, list]:
         """One tick. ``detections``: this tick's frame's (None: no frame this tick, the latest ones hold)."""
         if detections is not None:
@@ -185,8 +200,9 @@ class Replayer:
                 b.reset()
         if not camera_ok:
             return self.arbiter.stop_now(), []
-        proposals = [self._propose(b, perception) for b in self.behaviours]
-        return self.arbiter.decide(proposals, t), list(zip((b.name for b in self.behaviours), proposals))
+        ran = self._this_tick(body)
+        proposals = [self._propose(b, perception) if b is not None else proposal_from_json(prop) for _, b, prop in ran]
+        return self.arbiter.decide(proposals, t), list(zip((name for name, _, _ in ran), proposals))
 
     def _propose(self, behaviour: Behaviour, perception: Perception) -> Proposal | None:
         try:
@@ -203,14 +219,35 @@ def _recorded_detections(body: dict[str, Any]) -> list[Detection]:
 DETECTIONS = ("auto", "rerun", "recorded")
 
 
-def frames_with_images(recording: Recording) -> tuple[int, int]:
-    """(ticks that processed a frame, those whose image was recorded): a pass over the ticks alone."""
+def survey(recording: Recording) -> tuple[int, int, set[str]]:
+    """(ticks that processed a frame, those whose image was recorded, every behaviour named in a tick's
+    proposals): a pass over the ticks alone."""
     frames = images = 0
+    names: set[str] = set()
     for rec in recording.messages((channels.TICK,)):
         if rec.body.get("frame_seq") is not None:
             frames += 1
             images += bool(rec.body.get("image_recorded"))
-    return frames, images
+        names.update(p["behaviour"] for p in rec.body.get("proposals") or ())
+    return frames, images, names
+
+
+def proposal_from_json(body: dict[str, Any] | None) -> Proposal | None:
+    """A recorded proposal (``channels.plain`` of a Proposal) as the Proposal it was."""
+    if body is None:
+        return None
+    known = {f.name for f in dataclasses.fields(Proposal)}
+    kw = {k: v for k, v in body.items() if k in known}
+    if kw.get("beep"):
+        kw["beep"] = Beep(**kw["beep"])
+    if kw.get("sonar_rgb"):
+        light = kw["sonar_rgb"]
+        kw["sonar_rgb"] = SonarLight(tuple(light["rgb1"]), tuple(light["rgb2"]), light["mode"], tuple(light["cycles"]))
+    if kw.get("goal"):
+        kw["goal"] = Goal(**kw["goal"])
+    for key in ("rgb", "servos"):
+        kw[key] = tuple(tuple(v) for v in kw.get(key) or ())
+    return Proposal(**kw)
 
 
 def same_decision(recorded: dict[str, Any], replayed: dict[str, Any], motor_tolerance: int = 0) -> bool:
@@ -237,14 +274,18 @@ def replay(path: str, config_path: str | None = None, exporter_factory: Callable
     recording = Recording(path)
     config, origin = replay_config(recording, config_path)
     result = ReplayResult(file=str(path), config=origin, motor_tolerance=motor_tolerance)
+    frames, images, names = survey(recording)
     if detections == "auto":
-        frames, images = frames_with_images(recording)
         detections = "rerun" if images == frames else "recorded"
         if images < frames and config.detectors:
             result.notes.append(f"{frames - images} of {frames} frames have no image (record.image_fps): the "
                                 f"recorded detections drive every frame and the detectors are not re-run "
                                 f"(--detections rerun runs them on the {images} images there are)")
     result.detections = detections
+    dropped = recording.meta.get(channels.META_RECORD, {}).get("dropped", "0")
+    if dropped.isdigit() and int(dropped):
+        result.notes.append(f"the recorder dropped {dropped} messages (its queue was full): ticks may be missing, "
+                            "and a decision after a gap can differ")
     rerun = detections == "rerun"
     replayer: Replayer | None = None
     exporter = None
@@ -256,7 +297,7 @@ def replay(path: str, config_path: str | None = None, exporter_factory: Callable
             body = rec.body
             if replayer is None:
                 setup = time.perf_counter()
-                replayer = Replayer(config, len(body["decision"]["motors"]) or 4)
+                replayer = Replayer(config, len(body["decision"]["motors"]) or 4, names)
                 summaries = {b.name: BehaviourSummary(b.name) for b in replayer.behaviours}
                 exporter = exporter_factory(replayer.detectors) if exporter_factory else None
                 start += time.perf_counter() - setup  # the detectors' one-off tables are not replay speed
