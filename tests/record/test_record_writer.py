@@ -85,3 +85,21 @@ def test_acks_pair_with_commands_explicit_cumulative_and_timeout(tmp_path):
                     (4, "SET_MOTORS", "timeout")]
     rx = [b for topic, b in got if topic == ch.LINK_RX]
     assert rx == [{"t": 1.2, "type": "ENCODERS", "fields": {"t_us": 5, "wheels": [{"count": 1, "ticks_per_s": 2}]}}]
+
+
+def test_record_section_and_flag_refuse_bad_values_before_anything_opens(tmp_path, capsys):
+    import pytest
+
+    from rovi.cli import main
+    from rovi.config import load_text
+    from rovi.errors import ConfigError
+
+    with pytest.raises(ConfigError) as exc:
+        load_text("record:\n  jpeg_quality: 5\n  compression: gzip\n  image_fps: -1\n", "r.yaml")
+    assert sorted(p.split(": ")[1] for p in exc.value.problems) == ["record.compression", "record.image_fps",
+                                                                   "record.jpeg_quality"]
+    assert all(p.startswith("r.yaml:") for p in exc.value.problems)
+    cfg = load_text("record: {enabled: true, dir: recs, split_mb: 10}\n", str(tmp_path / "rovi.yaml"))
+    assert cfg.record.dir == str(tmp_path / "recs")  # relative to the config file
+    assert main(["run", "--demo", "--record", str(tmp_path / "no" / "such.mcap")]) == 2
+    assert capsys.readouterr().err.strip() == f"--record: folder not found: {tmp_path / 'no'}"
