@@ -13,12 +13,14 @@ balls found with their centre within 3 px and false blobs per image, with the Hi
 beside it as the baseline (``floor_colour_hiwonder``).
 
 Results are checked too: the colour detector must find the seed's blobs (same colours,
-centres and radii within half a pixel), and both line pipelines are scored against the
-scene's true line position.
+centres and radii within half a pixel; ``color_same_results``), every field of its blobs must
+equal those of the plain whole-frame route its shortcuts replace (``color_exact``), and both
+line pipelines are scored against the scene's true line position.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import math
 import time
@@ -27,9 +29,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from rovi.vision import floors, scene
+from rovi.vision import floors, masks, scene
 from rovi.vision.base import DETECTOR_NAMES, REGISTRY, Detector
-from rovi.vision.color import ColorBlob, ColorDetector
+from rovi.vision.color import ColorBlob, ColorDetector, blobs_in
 from rovi.vision.line import SEED_STRIPS, LineDetector
 
 SIZE = (640, 480)
@@ -93,6 +95,29 @@ def seed_line(image: np.ndarray, lo: tuple[int, ...], hi: tuple[int, ...]) -> fl
     if centroid_sum == 0:
         return None
     return math.degrees(-math.atan((centroid_sum / 1.0 - w / 2.0) / (h / 2.0)))
+
+
+def whole_frame_blobs(detector: ColorDetector, frame: np.ndarray) -> list[ColorBlob]:
+    """What ``detector`` finds, by the plain route its shortcuts must agree with exactly:
+    OpenCV's colour conversion and ``inRange`` on the whole processing-size frame, the whole
+    mask cleaned, its contours found in one piece (no tracking: ``track_id`` and ``age`` stay 0)."""
+    p = detector.params
+    small = masks.shrink(detector.colour_frame(frame), detector.size, p.blur)
+    ranges = detector.classifier.ranges
+    converted = {space: cv2.cvtColor(small.image, masks.CONVERSION[space]) for space in {r.space for r in ranges}}
+    found = []
+    for rng in ranges:
+        mask = masks.clean(masks.in_range(converted[rng.space], rng), p.open, p.close)
+        found.extend(blobs_in([(mask, 0, 0)], small, p.min_area, p.max_blobs, detector.name, rng.name))
+    return found
+
+
+def same_blobs(ours: list, reference: list[ColorBlob]) -> bool:
+    """Every field equal, the tracker's aside."""
+    def fields(blobs: list) -> list[dict[str, Any]]:
+        return [{k: v for k, v in dataclasses.asdict(b).items() if k not in ("track_id", "age")}
+                for b in blobs if isinstance(b, ColorBlob)]
+    return fields(ours) == fields(reference)
 
 
 def frames(count: int = 12, seed: int = 4) -> list[tuple[np.ndarray, list[scene.Truth]]]:
@@ -159,10 +184,12 @@ def run(args: Any = None) -> dict[str, Any]:
     ranges = {r.name: (r.lo, r.hi) for r in color.classifier.ranges}
     line_range = line.classifier.ranges[0]
 
-    same, worst, seed_err, line_err = True, 0.0, [], []
+    same, exact, worst, seed_err, line_err = True, True, 0.0, [], []
     for frame, truth in scenes:  # warm-up (lookup tables) and the result checks
-        ok, diff = _same(seed_color(frame, ranges), color.detect(frame))
+        ours = color.detect(frame)
+        ok, diff = _same(seed_color(frame, ranges), ours)
         same, worst = same and ok, max(worst, diff)
+        exact = exact and same_blobs(ours, whole_frame_blobs(color, frame))
         expected = _true_deflection(truth)
         theirs, ours = seed_line(frame, line_range.lo, line_range.hi), line.detect(frame)[0]
         seed_err.append(abs(theirs - expected) if theirs is not None else 90.0)
@@ -205,6 +232,7 @@ def run(args: Any = None) -> dict[str, Any]:
         "color_default_ms": p50["color"],
         "color_same_results": same,
         "color_max_diff_px": round(worst, 4),
+        "color_exact": exact,
         "seed_line_ms": p50["seed_line"],
         "line_ms": p50["line"],
         "line_speedup": round(p50["seed_line"] / p50["line"], 2),
