@@ -164,3 +164,23 @@ def test_qr_make_refuses_bad_options(tmp_path):
     assert too_long.returncode == 2 and "too long" in too_long.stderr
     nowhere = rovi("qr", "make", "x", "-o", tmp_path / "no" / "dir" / "c.png")
     assert nowhere.returncode == 2 and not (tmp_path / "no").exists()
+
+
+def test_detect_config_applies_camera_calibration_to_the_tag_pose(tmp_path, capsys):
+    """``rovi detect --config`` reads camera.calibration as the daemon does: the AprilTag pose
+    of a frame through a distorting lens comes out within 2 % of the distance drawn (without
+    it there is no pose at all), and a missing file is a config error at its line. In-process
+    (``rovi.cli.main``): a command start costs seconds under load."""
+    from rovi.cli import main
+    from tests.vision.test_calibration import TRUE, _tag_frames
+
+    frame, truth = next(_tag_frames())
+    cv2.imwrite(str(tmp_path / "tag.png"), frame)
+    (tmp_path / "lens.yaml").write_text(TRUE.to_yaml("test"))
+    (tmp_path / "rovi.yaml").write_text("camera:\n  calibration: lens.yaml\ndetectors:\n  apriltag: {tag_size: 0.06}\n")
+    assert main(["detect", "--config", str(tmp_path / "rovi.yaml"), "--json", str(tmp_path / "tag.png")]) == 0
+    (tag,) = json.loads(capsys.readouterr().out)["detections"]
+    assert tag["pose"]["distance"] == pytest.approx(truth.distance, rel=0.02)
+    (tmp_path / "bad.yaml").write_text("camera:\n  width: 640\n  calibration: nowhere.yaml\ndetectors:\n  apriltag: {}\n")
+    assert main(["detect", "--config", str(tmp_path / "bad.yaml"), str(tmp_path / "tag.png")]) == 2
+    assert re.search(r"bad.yaml:3: camera.calibration: file not found", capsys.readouterr().err)

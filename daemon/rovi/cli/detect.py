@@ -7,7 +7,8 @@ cannot be read or processed gives ``{"file", "error"}`` instead and the others s
 Each file is a picture of its own: the detectors forget tracks, votes and trails between files
 (``Detector.reset``), so a file's result does not depend on the one before it. ``--sequence``
 treats the files as consecutive frames of one stream instead (track ids, votes and trails carry
-over, as in the daemon). Fields are described in docs/detections.md; the JSON lines follow
+over, as in the daemon). With ``--config``, ``camera.calibration`` reaches the detectors that take
+one, as in the daemon (the AprilTag pose). Fields are described in docs/detections.md; the JSON lines follow
 ``detections.schema.json``.
 """
 
@@ -29,7 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="comma-separated detector names, listed below (default: those in --config, else all)")
     plain_help = parser.format_help
     parser.format_help = lambda: plain_help() + _names_epilog()  # names only when asked: vision imports are slow
-    parser.add_argument("--config", metavar="FILE", help="YAML file whose detectors: section sets the parameters")
+    parser.add_argument("--config", metavar="FILE",
+                        help="YAML file whose detectors: section sets the parameters (and camera.calibration "
+                             "the AprilTag pose, as in the daemon)")
     parser.add_argument("--json", action="store_true", help="one JSON object per image and line")
     parser.add_argument("--annotate", metavar="DIR", help="write each image with the detections drawn to DIR")
     parser.add_argument("--sequence", action="store_true",
@@ -49,6 +52,12 @@ def run(args: argparse.Namespace) -> int:
 
     section, locate = detector_section(args.config, args.detectors)
     detectors = build_detectors(section, locate)
+    calibration = camera_calibration(args.config)
+    if calibration is not None:
+        for det in detectors:  # as the daemon does: the AprilTag pose, unless it has its own intrinsics
+            hook = getattr(det, "use_calibration", None)
+            if hook is not None:
+                hook(calibration)
     for det in detectors:
         det.prepare()  # lookup tables before the first image, so its "ms" are the detection's own
     annotate = Path(args.annotate) if args.annotate else None
@@ -81,7 +90,7 @@ def detector_section(config: str | None, names: str | None) -> tuple[dict[str, A
             raise ConfigError("--detectors: give at least one detector name")
     if config is None:
         return {n: {} for n in (wanted or _available(known_detectors()))}, lambda key: "--detectors"
-    # Only the detectors: section matters here; the daemon's other sections are ignored.
+    # Only the detectors: section matters here (and camera.calibration: camera_calibration).
     source = load_file(config)
     if source.problems:
         raise ConfigError(source.problems)
@@ -94,6 +103,29 @@ def detector_section(config: str | None, names: str | None) -> tuple[dict[str, A
     if wanted is None:
         return section, locate
     return {n: section.get(n) or {} for n in wanted}, locate
+
+
+def camera_calibration(config: str | None):
+    """The config's ``camera.calibration`` (a ``rovi.vision.calibration.Calibration``), checked as
+    the daemon checks it (the file, its aspect ratio against camera.width/height), or None.
+    The camera's other keys are the daemon's business and not looked at."""
+    if config is None:
+        return None
+    from rovi.config.fields import Context, build
+    from rovi.config.loader import load_file
+    from rovi.config.schema import CameraConfig
+    from rovi.vision.calibration import load_calibration
+
+    source = load_file(config)
+    camera = source.data.get("camera") if isinstance(source.data, dict) else None
+    if not isinstance(camera, dict) or camera.get("calibration") is None:
+        return None
+    ctx = Context(source.locate, Path(source.name).resolve().parent)
+    built = build(CameraConfig, {k: camera[k] for k in ("calibration", "width", "height") if k in camera},
+                  ("camera",), ctx)
+    if ctx.problems:
+        raise ConfigError(ctx.problems)
+    return load_calibration(built.calibration)
 
 
 def _available(names: tuple[str, ...]) -> list[str]:
