@@ -21,7 +21,7 @@ TARGETS = {
     "fleet": ("rovi.control.fleet_bench", ("frames",)),
     "record": ("rovi.record.bench", ("frames",)),
 }
-MIN_FRAMES = {"pipeline": 1000}  # fewer frames than this give no stable percentile
+MIN_FRAMES = {"pipeline": 1000, "record": 100}  # fewer frames than this give no stable percentile
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -5,7 +5,8 @@ frames paced at the camera's rate (30 fps) as a camera would deliver them. Block
 between recording off and on (the default ``record:`` section: 5 images/s, JPEG 75, zstd), so load
 drifting on the machine falls on both arms alike. Per arm: frame-to-wire latency p50/p99 (capture
 timestamp -> SET_MOTORS written), the pipeline step's own time (it includes the recorder hook) and the
-process's CPU use; for the recording, bytes per minute, JPEG size and what was dropped.
+process's CPU use; the hook's own time on the pipeline thread; for the recording, bytes per minute, JPEG
+size and what was dropped.
 """
 
 from __future__ import annotations
@@ -31,6 +32,18 @@ FPS = 30.0
 BLOCK = 50  # frames per arm before switching
 
 
+class _TimedHook:
+    """The recorder as the pipeline sees it, timing the pipeline thread's share of recording (the enqueue)."""
+
+    def __init__(self, recorder: Recorder):
+        self.recorder, self.us = recorder, array("d")
+
+    def tick(self, *args) -> None:
+        t0 = time.perf_counter()
+        self.recorder.tick(*args)
+        self.us.append((time.perf_counter() - t0) * 1e6)
+
+
 class _Arm:
     def __init__(self) -> None:
         self.latency, self.step = array("d"), array("d")
@@ -45,7 +58,7 @@ class _Arm:
 
 
 def run(args) -> dict:
-    per_arm = max(BLOCK, int(getattr(args, "frames", None) or 300))
+    per_arm = -(-int(getattr(args, "frames", None) or 300) // BLOCK) * BLOCK  # whole blocks; "frames" says how many
     config = load_config(data_path("examples", "demo.yaml"))
     images = _frames()
     backend = BackendProcess.start("emulator", timeout=30)
@@ -60,6 +73,7 @@ def run(args) -> dict:
         slot = LatestSlot()
         slot.set_camera(True)
         pipeline = _pipeline(config, robot, slot, PipelineStats())
+        hook = _TimedHook(recorder)
         arms = {False: _Arm(), True: _Arm()}
         next_t = time.monotonic()
         for i in range(2 * per_arm):
@@ -69,7 +83,7 @@ def run(args) -> dict:
                     arm.cpu += time.process_time() - cpu0
                     arm.wall += time.monotonic() - wall0
                 on[0] = recording
-                pipeline.recorder = recorder if recording else None
+                pipeline.recorder = hook if recording else None
                 arm, cpu0, wall0 = arms[recording], time.process_time(), time.monotonic()
             next_t += 1 / FPS
             time.sleep(max(0.0, next_t - time.monotonic()))
@@ -90,6 +104,7 @@ def run(args) -> dict:
         off, rec = arms[False].figures(), arms[True].figures()
         return {
             "off": off, "on": rec,
+            "hook_us_p50": round(percentile(hook.us, 50), 1), "hook_us_p99": round(percentile(hook.us, 99), 1),
             "latency_p99_ratio": round(rec["latency_p99_ms"] / off["latency_p99_ms"], 3) if off["latency_p99_ms"] else None,
             "bytes_per_minute": round(stats.bytes / recorded_s * 60) if recorded_s else 0,
             "mb_per_hour": round(stats.bytes / recorded_s * 3600 / 1e6, 1) if recorded_s else 0,
