@@ -127,8 +127,8 @@ def replay_config(recording: Recording, path: str | None) -> tuple[Config, str]:
     if path is not None:
         return load_config(path), path
     recorded = recording.config
-    if recorded is None:
-        raise ConfigError(f"{recording.path}:1: config: the recording holds no config; give one with -c")
+    if recorded is None or not recorded[0].strip():
+        raise ConfigError(f"{recording.path}:1: config: the recording holds no config text; give one with -c")
     text, source = recorded
     return load_text(text, source), f"recorded ({source})"
 
