@@ -111,9 +111,9 @@ def _limit_file_size(limit: int):
 
 
 def test_a_write_error_stops_the_recording_with_one_event_and_the_robot_drives_on(tmp_path):
-    limit = 400_000
+    limit = 1_000_000  # a few chunks of ~150 kB frames (5 per second, 0.3 s apart) fit, then EFBIG
     path = tmp_path / "full.mcap"
-    cfg = config(tmp_path, image_fps=20, jpeg_quality=95)
+    cfg = config(tmp_path, jpeg_quality=95)
     proc = subprocess.Popen(ROVI + ["run", "-c", str(cfg), "--record", str(path), "--duration", "3"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=_limit_file_size(limit))
