@@ -69,29 +69,38 @@ def sonar_mm(k: int, ticks: int) -> int:
 
 def record_run(path: Path, ticks: int = 60, kp: float = 1.5, frame_every: int = 1, image_every: int = 1,
                chunk_size: int = 16 * 1024, finish: bool = True, estop: range = range(0),
-               disabled: range = range(0)) -> list[dict]:
+               disabled: range = range(0), split_at: int | None = None) -> list[dict]:
     """Run and record ``ticks`` ticks; a frame on every ``frame_every``-th, an image on every ``image_every``-th frame.
     Returns the tick bodies written. ``finish=False`` leaves the file as a killed recorder would (no summary).
     With the control core's gate first in the list (``control``, e-stopped on the ``estop`` ticks) and
-    color_track left out on the ``disabled`` ticks (rovi ctl disable), when either is given."""
+    color_track left out on the ``disabled`` ticks (rovi ctl disable), when either is given. ``split_at``: from
+    that tick on, the ticks go to ``NAME-0002.mcap`` beside it (with its own metadata), as the recorder splits."""
     from rovi.control.core import Gate
 
     gate = Gate() if estop or disabled else None
     cfg = load_text(config_text(kp), str(path.with_suffix(".yaml")))
     pool = DetectorPool(cfg.detectors, workers=1)
     arbiter = Arbiter(cfg.robot, cfg.pid, 4, make_kinematics(cfg.robot))
-    f = open(path, "wb")
-    w = Writer(f, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-    w.start(profile="", library="rovi replay tests")
-    ids = {}
-    for topic, schema in channels.TOPICS.items():
-        sid = w.register_schema(schema, channels.SCHEMA_ENCODING, channels.schema_bytes(schema))
-        ids[topic] = w.register_channel(topic, channels.MESSAGE_ENCODING, sid)
-    w.add_metadata(channels.META_CONFIG, {channels.CONFIG_YAML: config_text(kp), channels.CONFIG_PATH: cfg.source})
+    def open_file(name: Path):
+        f = open(name, "wb")
+        w = Writer(f, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        w.start(profile="", library="rovi replay tests")
+        ids = {}
+        for topic, schema in channels.TOPICS.items():
+            sid = w.register_schema(schema, channels.SCHEMA_ENCODING, channels.schema_bytes(schema))
+            ids[topic] = w.register_channel(topic, channels.MESSAGE_ENCODING, sid)
+        w.add_metadata(channels.META_CONFIG, {channels.CONFIG_YAML: config_text(kp), channels.CONFIG_PATH: cfg.source})
+        return f, w, ids
+
+    f, w, ids = open_file(path)
     latest = None  # (frame_t, size, detections)
     pose = Pose()
     bodies, frames = [], 0
     for k in range(ticks):
+        if k == split_at:
+            w.finish()
+            f.close()
+            f, w, ids = open_file(path.with_name(path.stem.replace("-0001", "") + "-0002.mcap"))
         t = T0 + k / HZ
         ns = WALL0_NS + int(round((t - T0) * 1e9))
         frame_seq = dets = None

@@ -194,3 +194,17 @@ def test_control_gate_and_disabled_behaviours_replay_as_recorded(tmp_path):
     assert result.differing == 0, result.first
     gate = next(b for b in result.behaviours if b.name == "control")
     assert gate.changed == 0 and gate.won_replayed == 0  # it proposes as "estop"
+
+
+def test_split_files_replay_as_one_run(tmp_path, capsys):
+    """The second file alone starts the behaviours afresh mid-run; given in order, the run replays whole."""
+    first = tmp_path / "run-0001.mcap"
+    bodies = record_run(first, 30, split_at=15)
+    second = tmp_path / "run-0002.mcap"
+    assert main(["replay", str(first), str(second), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["ticks"] == 30 and out["differing"] == 0
+    alone = replay(str(second))
+    assert alone.ticks == 15
+    assert alone.first is not None and alone.first.index == 0  # color_track's PID had no history: another turn
+    assert bodies[15]["decision"] == alone.first.recorded

@@ -25,7 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "values, stop) with the recorded one: the first divergence, how many ticks differ, and which "
                     "behaviours' proposals changed. Exit 0 when none differ, 1 when some do or the file cannot be "
                     "read, 2 on a usage or config error.")
-    parser.add_argument("file", help="a recording (rovi run --record, rovi world run --record)")
+    parser.add_argument("file", nargs="+", help="a recording (rovi run --record, rovi world run --record); "
+                        "the files of a split one (NAME-0001.mcap NAME-0002.mcap ...) replay in order as one run")
     parser.add_argument("-c", "--config", default=None,
                         help="replay with this config instead of the recorded one (a changed threshold or gain)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")

@@ -91,9 +91,13 @@ class Recording:
                     return
 
     def _cut(self, complete: int, exc: BaseException) -> None:
-        what = type(exc).__name__ if not str(exc) else f"{type(exc).__name__}: {exc}"
-        self.truncated = (f"{self.path.name} ends early (no summary or a damaged last chunk: {what}): "
-                          f"read up to byte {complete} of {self.size}, the last complete chunk")
+        if complete >= self.size:
+            self.truncated = (f"{self.path.name} ends early (no summary: the recorder was killed or crashed): "
+                              f"read to its last complete chunk, all {self.size} bytes")
+        else:
+            what = type(exc).__name__ if not str(exc) else f"{type(exc).__name__}: {exc}"
+            self.truncated = (f"{self.path.name} ends early (cut inside a record: {what}): read up to byte "
+                              f"{complete} of {self.size}, the last complete chunk")
         self.position = self.size
 
     def _scan_metadata(self) -> dict[str, dict[str, str]]:

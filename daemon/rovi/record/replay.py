@@ -261,20 +261,30 @@ def same_decision(recorded: dict[str, Any], replayed: dict[str, Any], motor_tole
             and all(abs(x - y) <= motor_tolerance for x, y in zip(motors_a, motors_b)))
 
 
-def replay(path: str, config_path: str | None = None, exporter_factory: Callable | None = None,
+def replay(paths: str | list[str], config_path: str | None = None, exporter_factory: Callable | None = None,
            progress: Callable[[float, int], None] | None = None, detections: str = "auto",
            motor_tolerance: int = 0) -> ReplayResult:
-    """Replay ``path``; ``exporter_factory(detectors)`` gives an export.Exporter; ``progress(fraction, ticks)``.
+    """Replay a recording: one file, or a split one's files in order (NAME-0001.mcap, NAME-0002.mcap...) as
+    one run. ``exporter_factory(detectors)`` gives an export.Exporter; ``progress(fraction, ticks)``.
 
     ``detections``: ``rerun`` the detectors on every recorded image (the recorded detections where a frame has
     none), ``recorded`` never run them, ``auto`` re-run when every frame's image is in the file, else recorded
     (a tracker run on one frame in six, its ids mixed with the live tracker's, follows nothing)."""
     if detections not in DETECTIONS:
         raise ValueError(f"detections must be one of {DETECTIONS}")
-    recording = Recording(path)
-    config, origin = replay_config(recording, config_path)
-    result = ReplayResult(file=str(path), config=origin, motor_tolerance=motor_tolerance)
-    frames, images, names = survey(recording)
+    recordings = [Recording(p) for p in ([paths] if isinstance(paths, str) else paths)]
+    config, origin = replay_config(recordings[0], config_path)
+    result = ReplayResult(file=", ".join(str(r.path) for r in recordings), config=origin,
+                          motor_tolerance=motor_tolerance)
+    frames = images = 0
+    names: set[str] = set()
+    for recording in recordings:
+        f, i, n = survey(recording)
+        frames, images, names = frames + f, images + i, names | n
+        dropped = recording.meta.get(channels.META_RECORD, {}).get("dropped", "0")
+        if dropped.isdigit() and int(dropped):
+            result.notes.append(f"{recording.path.name}: the recorder dropped {dropped} messages (its queue was full): "
+                                "ticks may be missing, and a decision after a gap can differ")
     if detections == "auto":
         detections = "rerun" if images == frames else "recorded"
         if images < frames and config.detectors:
@@ -282,66 +292,87 @@ def replay(path: str, config_path: str | None = None, exporter_factory: Callable
                                 f"recorded detections drive every frame and the detectors are not re-run "
                                 f"(--detections rerun runs them on the {images} images there are)")
     result.detections = detections
-    dropped = recording.meta.get(channels.META_RECORD, {}).get("dropped", "0")
-    if dropped.isdigit() and int(dropped):
-        result.notes.append(f"the recorder dropped {dropped} messages (its queue was full): ticks may be missing, "
-                            "and a decision after a gap can differ")
-    rerun = detections == "rerun"
-    replayer: Replayer | None = None
-    exporter = None
-    summaries: dict[str, BehaviourSummary] = {}
-    first_t: float | None = None
+    run = _Run(config, result, names, exporter_factory)
+    total = sum(r.size for r in recordings) or 1
+    done = 0
     start = time.perf_counter()
     try:
-        for rec in recording.ticks():
-            body = rec.body
-            if replayer is None:
-                setup = time.perf_counter()
-                replayer = Replayer(config, len(body["decision"]["motors"]) or 4, names)
-                summaries = {b.name: BehaviourSummary(b.name) for b in replayer.behaviours}
-                exporter = exporter_factory(replayer.detectors) if exporter_factory else None
-                start += time.perf_counter() - setup  # the detectors' one-off tables are not replay speed
-            first_t = body["t"] if first_t is None else first_t
-            detections, image = _frame(rec, replayer, result, rerun, exporter is not None)
-            decision, proposals = replayer.step(body, detections)
-            replayed = channels.decision_body(decision)
-            recorded = body["decision"]
-            diverged = not same_decision(recorded, replayed, motor_tolerance)
-            if not diverged and recorded["source"] == replayed["source"]:
-                result.motor_diff_max = max(result.motor_diff_max, _motor_diff(recorded, replayed))
-            rel_t = body["t"] - first_t
-            if diverged:
-                result.differing += 1
-                if result.first is None:
-                    result.first = Divergence(rec.index, rel_t, recorded, replayed)
-            if body["camera_ok"]:
-                _compare_proposals(rec.index, rel_t, body, proposals, summaries, recorded, replayed)
-            else:
-                result.camera_lost_ticks += 1
-            if exporter is not None:
-                if image is not None:
-                    exporter.frame(rec.index, image, detections or [])
-                pose = body.get("pose")
-                exporter.tick(rel_t, (pose["x"], pose["y"], pose["theta"]) if pose else None,
-                              _twist(recorded), _twist(replayed), recorded["source"], replayed["source"], diverged)
-            result.ticks += 1
-            result.recorded_s = rel_t
-            if progress is not None:
-                progress(recording.position / max(recording.size, 1), result.ticks)
+        for recording in recordings:
+            for rec in recording.ticks():
+                run.tick(rec)
+                if progress is not None:
+                    progress((done + recording.position) / total, result.ticks)
+            done += recording.size
     finally:
-        if replayer is not None:
-            replayer.close()
-        result.wall_s = time.perf_counter() - start
+        run.close()
+        result.wall_s = time.perf_counter() - start - run.setup_s
+    truncated = [r.truncated for r in recordings if r.truncated]
     if result.ticks == 0:
-        raise RecordError(f"{path}: no {channels.TICK} messages: nothing to replay"
-                          + (f" ({recording.truncated})" if recording.truncated else ""))
-    for name, count in (replayer.errors if replayer else {}).items():
-        summaries.setdefault(name, BehaviourSummary(name)).errors = count
-    result.behaviours = list(summaries.values())
-    result.truncated = recording.truncated
-    if exporter is not None:
-        result.export = exporter.close()
+        raise RecordError(f"{result.file}: no {channels.TICK} messages: nothing to replay"
+                          + (f" ({'; '.join(truncated)})" if truncated else ""))
+    result.truncated = "; ".join(truncated)
+    run.finish()
     return result
+
+
+class _Run:
+    """One replay's state across its files: the replayer (made at the first tick, which says how many motor
+    channels the robot had), the behaviours' summaries, the exporter."""
+
+    def __init__(self, config: Config, result: ReplayResult, names: set[str], exporter_factory: Callable | None):
+        self.config, self.result, self.names = config, result, names
+        self.exporter_factory = exporter_factory
+        self.rerun = result.detections == "rerun"
+        self.replayer: Replayer | None = None
+        self.exporter = None
+        self.summaries: dict[str, BehaviourSummary] = {}
+        self.first_t: float | None = None
+        self.setup_s = 0.0  # the detectors' one-off tables: not replay speed
+
+    def tick(self, rec: TickRecord) -> None:
+        body, result = rec.body, self.result
+        if self.replayer is None:
+            setup = time.perf_counter()
+            self.replayer = Replayer(self.config, len(body["decision"]["motors"]) or 4, self.names)
+            self.summaries = {b.name: BehaviourSummary(b.name) for b in self.replayer.behaviours}
+            self.exporter = self.exporter_factory(self.replayer.detectors) if self.exporter_factory else None
+            self.setup_s = time.perf_counter() - setup
+        index = result.ticks
+        self.first_t = body["t"] if self.first_t is None else self.first_t
+        rel_t = body["t"] - self.first_t
+        found, image = _frame(rec, self.replayer, result, self.rerun, self.exporter is not None)
+        decision, proposals = self.replayer.step(body, found)
+        replayed, recorded = channels.decision_body(decision), body["decision"]
+        diverged = not same_decision(recorded, replayed, result.motor_tolerance)
+        if diverged:
+            result.differing += 1
+            if result.first is None:
+                result.first = Divergence(index, rel_t, recorded, replayed)
+        elif recorded["source"] == replayed["source"]:
+            result.motor_diff_max = max(result.motor_diff_max, _motor_diff(recorded, replayed))
+        if body["camera_ok"]:
+            _compare_proposals(index, rel_t, body, proposals, self.summaries, recorded, replayed)
+        else:
+            result.camera_lost_ticks += 1
+        if self.exporter is not None:
+            if image is not None:
+                self.exporter.frame(index, image, found or [])
+            pose = body.get("pose")
+            self.exporter.tick(rel_t, (pose["x"], pose["y"], pose["theta"]) if pose else None, _twist(recorded),
+                               _twist(replayed), recorded["source"], replayed["source"], diverged)
+        result.ticks += 1
+        result.recorded_s = rel_t
+
+    def close(self) -> None:
+        if self.replayer is not None:
+            self.replayer.close()
+
+    def finish(self) -> None:
+        for name, count in (self.replayer.errors if self.replayer else {}).items():
+            self.summaries.setdefault(name, BehaviourSummary(name)).errors = count
+        self.result.behaviours = list(self.summaries.values())
+        if self.exporter is not None:
+            self.result.export = self.exporter.close()
 
 
 def _frame(rec: TickRecord, replayer: Replayer, result: ReplayResult, rerun: bool, exporting: bool):
