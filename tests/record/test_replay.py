@@ -126,7 +126,9 @@ def test_annotated_frame_shows_the_detection(recorded, tmp_path):
     rec = next(iter(Recording(path).ticks()))
     raw = decode_image(rec.image)
     drawn = cv2.imread(str(out_dir / "frames" / "000000.jpg"))
-    assert (cv2.absdiff(raw, drawn).max(axis=2) > 60).sum() > 50
+    top = slice(0, raw.shape[0] * 3 // 4)  # above the caption strip: the detector's own marks
+    assert (cv2.absdiff(raw[top], drawn[top]).max(axis=2) > 60).sum() > 50
+    assert (cv2.absdiff(raw[-8:], drawn[-8:]).max(axis=2) > 60).sum() > 20  # the tick's caption
 
 
 def test_unreadable_file_exits_1_with_one_line(tmp_path, capsys):

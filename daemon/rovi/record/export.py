@@ -66,8 +66,16 @@ class Exporter:
         self.video_path: Path | None = None
         self.video_note = ""
 
-    def frame(self, index: int, image: np.ndarray, detections: list[Detection]) -> None:
+    def frame(self, index: int, image: np.ndarray, detections: list[Detection], caption: str = "",
+              diverged: bool = False) -> None:
         drawn = annotate(image, self.detectors, detections)
+        if caption:  # the tick and its decision along the bottom edge, red where the replay diverged
+            drawn = drawn.copy() if drawn is image else drawn
+            h, w = drawn.shape[:2]
+            scale = max(0.4, w / 1280)
+            cv2.rectangle(drawn, (0, h - int(round(34 * scale))), (w, h), BLACK, -1)
+            cv2.putText(drawn, caption, (4, h - int(round(10 * scale))), cv2.FONT_HERSHEY_SIMPLEX, scale,
+                        RED if diverged else WHITE, 1, cv2.LINE_AA)
         cv2.imwrite(str(self.frames_dir / f"{index:06d}.jpg"), drawn, [cv2.IMWRITE_JPEG_QUALITY, 90])
         self.frames += 1
         if self.want_video:
@@ -140,8 +148,9 @@ def _line_panel(img: np.ndarray, top: int, title: str, t: list[float], lines: li
         colour = COLOURS[n % len(COLOURS)]
         pts = [(x_of(tt), int(round(top + PANEL_H - (y - lo) / (hi - lo) * PANEL_H)))
                for tt, y in zip(t, ys) if y is not None and math.isfinite(y)]
-        if len(pts) > 1:
-            cv2.polylines(img, [np.array(pts, np.int32)], False, colour, 1, cv2.LINE_AA)
+        if len(pts) > 1:  # recorded lines wide, replayed ones thin on top: both show where they agree
+            width = 3 if label.endswith(" rec") else 1
+            cv2.polylines(img, [np.array(pts, np.int32)], False, colour, width, cv2.LINE_AA)
         ly = top + 14 + 16 * n
         cv2.line(img, (WIDTH - MARGIN_R + 8, ly - 4), (WIDTH - MARGIN_R + 24, ly - 4), colour, 2)
         cv2.putText(img, label, (WIDTH - MARGIN_R + 28, ly), cv2.FONT_HERSHEY_SIMPLEX, 0.4, BLACK, 1, cv2.LINE_AA)
@@ -185,7 +194,7 @@ def draw_plot(s: Series) -> np.ndarray:
                  ("theta", [p[2] if p else None for p in pose])])
     rec, rep = s.recorded_twist, s.replayed_twist
     _line_panel(img, GAP + PANEL_H + GAP, "speeds: vx [m/s], omega [rad/s]", s.t,
-                [("vx rec", [w[0] if w else None for w in rec]), ("vx replay", [w[0] for w in rep]),
-                 ("omega rec", [w[2] if w else None for w in rec]), ("omega replay", [w[2] for w in rep])])
+                [("vx rec", [w[0] if w else None for w in rec]), ("omega rec", [w[2] if w else None for w in rec]),
+                 ("vx replay", [w[0] for w in rep]), ("omega replay", [w[2] for w in rep])])
     _source_panel(img, GAP + 2 * (PANEL_H + GAP), s)
     return img

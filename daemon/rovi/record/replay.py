@@ -356,7 +356,10 @@ class _Run:
             result.camera_lost_ticks += 1
         if self.exporter is not None:
             if image is not None:
-                self.exporter.frame(index, image, found or [])
+                caption = f"t {rel_t:.2f} s  tick {index}  {recorded['source']} {recorded['motors']}"
+                if diverged:
+                    caption += f"  replayed {replayed['source']} {replayed['motors']}"
+                self.exporter.frame(index, image, found or [], caption, diverged)
             pose = body.get("pose")
             self.exporter.tick(rel_t, (pose["x"], pose["y"], pose["theta"]) if pose else None, _twist(recorded),
                                _twist(replayed), recorded["source"], replayed["source"], diverged)
