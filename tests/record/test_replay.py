@@ -139,6 +139,8 @@ def test_unreadable_file_exits_1_with_one_line(tmp_path, capsys):
     assert len(err) == 1 and "not an MCAP file" in err[0]
     assert main(["replay", str(tmp_path / "missing.mcap")]) == 1
     assert "No such file" in capsys.readouterr().err
+    assert main(["replay", str(tmp_path)]) == 1
+    assert "Is a directory" in capsys.readouterr().err
 
 
 def test_bad_config_is_a_usage_error(recorded, tmp_path, capsys):

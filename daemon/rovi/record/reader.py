@@ -59,7 +59,11 @@ class Recording:
     def _records(self, emit_chunks: bool = False) -> Iterator[Any]:
         """Every record in file order (chunks opened unless ``emit_chunks``); stops at a damaged tail."""
         self.truncated = ""
-        with open(self.path, "rb") as f:
+        try:
+            f = open(self.path, "rb")
+        except OSError as exc:
+            raise RecordError(f"{self.path}: {exc.strerror}") from exc
+        with f:
             reader = StreamReader(f, emit_chunks=True)
             records = reader.records
             try:
