@@ -257,22 +257,27 @@ def colour_regions(classifier: ColorClassifier, image: np.ndarray, open_size: in
     return out
 
 
+@functools.lru_cache(maxsize=8)
+def _grid_map(h: int, w: int, step: int) -> tuple[np.ndarray, list[int], list[int]]:
+    """``cv2.remap`` map (int16 x, y) gathering every ``step``-th row and column and the last
+    ones, in one pass; and those columns and rows."""
+    ys, xs = list(range(0, h, step)), list(range(0, w, step))
+    if ys[-1] != h - 1:
+        ys.append(h - 1)
+    if xs[-1] != w - 1:
+        xs.append(w - 1)
+    mx, my = np.meshgrid(np.array(xs, np.int16), np.array(ys, np.int16))
+    return np.dstack((mx, my)), xs, ys
+
+
 class _Grid:
     """The colour bits of every ``step``-th row and column and of the last ones, and the
     cleaned mask of a colour in the box around a range of grid cells."""
 
     def __init__(self, classifier: ColorClassifier, image: np.ndarray, step: int, close_size: int, margin: int):
         self.classifier, self.image, self.open, self.close = classifier, image, step, close_size
-        h, w = image.shape[:2]
-        bits = classifier.bits(image, step)
-        self.ys, self.xs = list(range(0, h, step)), list(range(0, w, step))
-        if self.ys[-1] != h - 1:
-            bits = np.concatenate((bits, classifier.bits(image[h - 1:], step)), axis=0)
-            self.ys.append(h - 1)
-        if self.xs[-1] != w - 1:
-            bits = np.concatenate((bits, classifier.bits(image[self.ys, w - 1:])), axis=1)
-            self.xs.append(w - 1)
-        self.bits = bits
+        where, self.xs, self.ys = _grid_map(*image.shape[:2], step)
+        self.bits = classifier.bits(cv2.remap(image, where, None, cv2.INTER_NEAREST))
         # a pixel the erosion keeps lies within step // 2 of a grid hit, and its window within
         # 2 * (step // 2); the dilation brings the kept pixels no further out, the closing adds
         # 2 * (close_size // 2). One pixel more keeps the blanked box edge clear of all of them.
