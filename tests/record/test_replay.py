@@ -8,7 +8,10 @@ from pathlib import Path
 import cv2
 import pytest
 
+from mcap.writer import Writer
+
 from rovi.cli import main
+from rovi.record import channels
 from rovi.record.replay import replay
 
 from .replay_fixtures import config_text, record_run
@@ -141,6 +144,28 @@ def test_unreadable_file_exits_1_with_one_line(tmp_path, capsys):
     assert "No such file" in capsys.readouterr().err
     assert main(["replay", str(tmp_path)]) == 1
     assert "Is a directory" in capsys.readouterr().err
+    foreign = tmp_path / "foreign.mcap"
+    with open(foreign, "wb") as f:  # an MCAP file, but not rovi's
+        w = Writer(f)
+        w.start()
+        w.add_message(w.register_channel("/chatter", "json", w.register_schema("x", "jsonschema", b"{}")), 1, b"{}", 1)
+        w.finish()
+    assert main(["replay", str(foreign)]) == 1
+    assert "no /rovi/tick messages" in capsys.readouterr().err
+
+
+def test_a_damaged_tick_is_one_line_and_exit_1(tmp_path, capsys):
+    path = tmp_path / "odd.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("rovi.Tick", channels.SCHEMA_ENCODING, channels.schema_bytes("rovi.Tick"))
+        w.add_metadata(channels.META_CONFIG, {channels.CONFIG_YAML: config_text(), channels.CONFIG_PATH: "x.yaml"})
+        w.add_message(w.register_channel(channels.TICK, "json", sid), 1, channels.encode({"t": 1.0}), 1)
+        w.finish()
+    assert main(["replay", str(path)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "tick 0 (t 1.0) cannot be replayed: KeyError" in err[0]
 
 
 def test_bad_config_is_a_usage_error(recorded, tmp_path, capsys):

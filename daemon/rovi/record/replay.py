@@ -219,17 +219,18 @@ def _recorded_detections(body: dict[str, Any]) -> list[Detection]:
 DETECTIONS = ("auto", "rerun", "recorded")
 
 
-def survey(recording: Recording) -> tuple[int, int, set[str]]:
-    """(ticks that processed a frame, those whose image was recorded, every behaviour named in a tick's
-    proposals): a pass over the ticks alone."""
-    frames = images = 0
+def survey(recording: Recording) -> tuple[int, int, int, set[str]]:
+    """(ticks, those that processed a frame, those whose image was recorded, every behaviour named in a
+    tick's proposals): a pass over the ticks alone."""
+    ticks = frames = images = 0
     names: set[str] = set()
     for rec in recording.messages((channels.TICK,)):
+        ticks += 1
         if rec.body.get("frame_seq") is not None:
             frames += 1
             images += bool(rec.body.get("image_recorded"))
         names.update(p["behaviour"] for p in rec.body.get("proposals") or ())
-    return frames, images, names
+    return ticks, frames, images, names
 
 
 def proposal_from_json(body: dict[str, Any] | None) -> Proposal | None:
@@ -273,18 +274,22 @@ def replay(paths: str | list[str], config_path: str | None = None, exporter_fact
     if detections not in DETECTIONS:
         raise ValueError(f"detections must be one of {DETECTIONS}")
     recordings = [Recording(p) for p in ([paths] if isinstance(paths, str) else paths)]
-    config, origin = replay_config(recordings[0], config_path)
-    result = ReplayResult(file=", ".join(str(r.path) for r in recordings), config=origin,
-                          motor_tolerance=motor_tolerance)
+    notes: list[str] = []
     frames = images = 0
     names: set[str] = set()
     for recording in recordings:
-        f, i, n = survey(recording)
+        ticks, f, i, n = survey(recording)
+        if not ticks:
+            raise RecordError(f"{recording.path}: no {channels.TICK} messages: not a rovi recording, or cut before "
+                              "its first chunk" + (f" ({recording.truncated})" if recording.truncated else ""))
         frames, images, names = frames + f, images + i, names | n
         dropped = recording.meta.get(channels.META_RECORD, {}).get("dropped", "0")
         if dropped.isdigit() and int(dropped):
-            result.notes.append(f"{recording.path.name}: the recorder dropped {dropped} messages (its queue was full): "
-                                "ticks may be missing, and a decision after a gap can differ")
+            notes.append(f"{recording.path.name}: the recorder dropped {dropped} messages (its queue was full): "
+                         "ticks may be missing, and a decision after a gap can differ")
+    config, origin = replay_config(recordings[0], config_path)
+    result = ReplayResult(file=", ".join(str(r.path) for r in recordings), config=origin,
+                          motor_tolerance=motor_tolerance, notes=notes)
     if detections == "auto":
         detections = "rerun" if images == frames else "recorded"
         if images < frames and config.detectors:
@@ -299,7 +304,11 @@ def replay(paths: str | list[str], config_path: str | None = None, exporter_fact
     try:
         for recording in recordings:
             for rec in recording.ticks():
-                run.tick(rec)
+                try:
+                    run.tick(rec)
+                except (KeyError, TypeError, ValueError) as exc:  # a tick of another layout, a damaged body
+                    raise RecordError(f"{recording.path}: tick {rec.index} (t {rec.body.get('t')}) cannot be "
+                                      f"replayed: {type(exc).__name__}: {exc}") from exc
                 if progress is not None:
                     progress((done + recording.position) / total, result.ticks)
             done += recording.size
@@ -307,9 +316,6 @@ def replay(paths: str | list[str], config_path: str | None = None, exporter_fact
         run.close()
         result.wall_s = time.perf_counter() - start - run.setup_s
     truncated = [r.truncated for r in recordings if r.truncated]
-    if result.ticks == 0:
-        raise RecordError(f"{result.file}: no {channels.TICK} messages: nothing to replay"
-                          + (f" ({'; '.join(truncated)})" if truncated else ""))
     result.truncated = "; ".join(truncated)
     run.finish()
     return result
