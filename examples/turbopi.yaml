@@ -19,7 +19,7 @@ camera:
 
 detectors:
   color:
-    thresholds: lab.yaml
+    thresholds: lab.yaml       # rovi's default, keeps grey floors out; hiwonder.yaml is the kit's own table
     colors: [red, green, blue]
 
 behaviours:
