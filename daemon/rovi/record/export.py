@@ -128,7 +128,8 @@ def _axes(img: np.ndarray, top: int, title: str, lo: float, hi: float, t0: float
     for frac in (0.0, 0.5, 1.0):
         y = int(round(bottom - frac * PANEL_H))
         cv2.line(img, (left, y), (right, y), GREY, 1)
-        cv2.putText(img, f"{lo + frac * (hi - lo):.2f}", (4, y + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, BLACK, 1, cv2.LINE_AA)
+        cv2.putText(img, f"{lo + frac * (hi - lo):.2f}", (4, y + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, BLACK, 1,
+                    cv2.LINE_AA)
     x_of = _x_of(t0, t1)
     for frac in (0.0, 0.25, 0.5, 0.75, 1.0):
         t = t0 + frac * (t1 - t0)
@@ -188,7 +189,7 @@ def draw_plot(s: Series) -> np.ndarray:
     """Pose, speeds and decisions over the recording's time, as one BGR image."""
     height = GAP + 3 * (PANEL_H + GAP) + 10
     img = np.full((height, WIDTH, 3), WHITE, np.uint8)
-    pose = [p for p in s.pose]
+    pose = s.pose
     _line_panel(img, GAP, "pose (odometry): x, y [m], theta [rad]", s.t,
                 [("x", [p[0] if p else None for p in pose]), ("y", [p[1] if p else None for p in pose]),
                  ("theta", [p[2] if p else None for p in pose])])

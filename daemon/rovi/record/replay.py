@@ -22,7 +22,6 @@ detections differ from the recorded ones. The trail detector's clock is the fram
 from __future__ import annotations
 
 import dataclasses
-import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -41,9 +40,6 @@ from rovi.record import channels
 from rovi.record.reader import Recording, TickRecord
 from rovi.vision.base import Detection
 from rovi.vision.pool import DetectorPool
-
-log = logging.getLogger("rovi.replay")
-
 
 @dataclass
 class Divergence:
