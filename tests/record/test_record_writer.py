@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 from mcap.reader import make_reader
@@ -103,3 +104,26 @@ def test_record_section_and_flag_refuse_bad_values_before_anything_opens(tmp_pat
     assert cfg.record.dir == str(tmp_path / "recs")  # relative to the config file
     assert main(["run", "--demo", "--record", str(tmp_path / "no" / "such.mcap")]) == 2
     assert capsys.readouterr().err.strip() == f"--record: folder not found: {tmp_path / 'no'}"
+
+
+def test_dir_mode_names_by_time_and_keep_mb_deletes_only_old_recordings(tmp_path):
+    import os
+
+    old = []
+    for i in range(3):  # earlier runs' recordings, oldest first, 100 kB each
+        p = tmp_path / f"rovi-2026010{i}-120000.mcap"
+        p.write_bytes(b"\0" * 100_000)
+        os.utime(p, (1_700_000_000 + i, 1_700_000_000 + i))
+        old.append(p)
+    other = tmp_path / "notes.mcap"  # not rovi's naming: never touched
+    other.write_bytes(b"\0" * 500_000)
+    rec = Recorder(RecordConfig(dir=str(tmp_path), keep_mb=0.25, image_fps=1000.0, compression="none"), {}).start()
+    assert [Path(p) for p in rec.stats.deleted] == old[:1]  # at the start: 300 kB and the new file's head
+    feed(rec, 4)  # 4 noisy 160x120 JPEGs: the new file grows past 50 kB
+    stats = rec.close()
+    new = Path(stats.files[0])
+    assert new.name.startswith("rovi-") and new.suffix == ".mcap" and len(stats.files) == 1
+    assert 50_000 < new.stat().st_size < 150_000
+    assert [Path(p) for p in stats.deleted] == old[:2]  # the next oldest once the new file had grown
+    assert old[2].exists() and other.exists() and new.exists()
+    assert old[2].stat().st_size + new.stat().st_size <= 0.25e6

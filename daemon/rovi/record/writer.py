@@ -226,6 +226,7 @@ class Recorder:
                 if now >= next_flush:
                     next_flush = now + self.cfg.flush_s
                     self._file.flush()
+                    self._prune()  # the file grows: keep_mb may now want an older one gone
                     self._rotate_if_due(now)
             self._finish()
         except Exception as exc:  # disk full, EFBIG, a bad value: stop recording, never the robot
@@ -327,8 +328,10 @@ class Recorder:
 
     def _finish(self) -> None:
         if self._file is not None:
-            self.stats.bytes += self._file.finish(self.stats)
+            path, size = self._file.path, self._file.finish(self.stats)
+            self.stats.bytes += size
             self._file = None
+            self._prune(path, size)
         self._closed = True
 
     def _siblings(self) -> list[Path]:
@@ -337,13 +340,15 @@ class Recorder:
         pattern = f"{b.stem}-[0-9][0-9][0-9][0-9]{b.suffix}" if self.cfg.path else "rovi-*.mcap"
         return sorted(b.parent.glob(pattern), key=lambda p: (p.stat().st_mtime, p.name))
 
-    def _prune(self) -> None:
+    def _prune(self, current: Path | None = None, size: int = 0) -> None:
+        """Delete the oldest recordings beyond keep_files / keep_mb; never ``current`` (default: the open file)."""
         if not (self.cfg.keep_files or self.cfg.keep_mb):
             return
-        current = self._file.path if self._file is not None else None
+        if self._file is not None:
+            current, size = self._file.path, self._file.size
         files = [p for p in self._siblings() if p != current]
         sizes = {p: p.stat().st_size for p in files}
-        total = sum(sizes.values()) + (self._file.size if self._file is not None else 0)
+        total = sum(sizes.values()) + size
         count = len(files) + 1
         for p in files:  # oldest first
             if not ((self.cfg.keep_files and count > self.cfg.keep_files) or
