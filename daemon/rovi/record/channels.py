@@ -18,6 +18,7 @@ from __future__ import annotations
 import base64
 import dataclasses
 import enum
+import functools
 import json
 import logging
 import math
@@ -335,15 +336,19 @@ def _detection_classes(detector: str) -> list[type[Detection]]:
     return sorted(found, key=lambda c: c.__module__ != module)
 
 
+@functools.lru_cache(maxsize=256)
+def _class_for(detector: str, keys: frozenset[str]) -> type[Detection]:
+    # cached: replay rebuilds every recorded detection, and walking the subclasses was a sixth of its time
+    classes = [c for c in _detection_classes(detector) if {f.name for f in dataclasses.fields(c)} == keys]
+    if not classes:
+        raise ValueError(f"no Detection class has the fields {sorted(keys)}")
+    return classes[0]
+
+
 def detection_from_json(body: dict[str, Any]) -> Detection:
     """The Detection subclass whose fields are exactly the body's keys, preferring the detector's own module
     (lists back to tuples where the field is not a list)."""
-    keys = set(body)
-    classes = [c for c in _detection_classes(str(body.get("detector", "")))
-               if {f.name for f in dataclasses.fields(c)} == keys]
-    if not classes:
-        raise ValueError(f"no Detection class has the fields {sorted(keys)}")
-    cls = classes[0]
+    cls = _class_for(str(body.get("detector", "")), frozenset(body))
     return cls(**{f.name: _untuple(body[f.name], top_list=str(f.type).startswith("list"))
                   for f in dataclasses.fields(cls)})
 
