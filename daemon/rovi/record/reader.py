@@ -140,10 +140,18 @@ class Recording:
             return None
         return cfg.get(channels.CONFIG_YAML, ""), cfg.get(channels.CONFIG_PATH, "<recorded config>")
 
-    def ticks(self) -> Iterator[TickRecord]:
-        """Every tick with its image when one was recorded (pairing by log_time)."""
+    def ticks(self, images: bool = True) -> Iterator[TickRecord]:
+        """Every tick with its image when one was recorded (pairing by log_time); ``images`` False: none
+        (their messages are not even decoded)."""
+        if not images:
+            for index, rec in enumerate(self.messages((channels.TICK,))):
+                yield TickRecord(index, rec.log_time, rec.body)
+            return
+        yield from self._paired()
+
+    def _paired(self) -> Iterator[TickRecord]:
         pending: deque[tuple[int, dict]] = deque()
-        images: dict[int, tuple[bytes, str]] = {}
+        images: dict[int, tuple[bytes, str]] = {}  # by log_time
         index = 0
         last = 0
 

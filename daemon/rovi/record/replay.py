@@ -299,7 +299,7 @@ def replay(paths: str | list[str], config_path: str | None = None, exporter_fact
     start = time.perf_counter()
     try:
         for recording in recordings:
-            for rec in recording.ticks():
+            for rec in recording.ticks(images=run.rerun or exporter_factory is not None):
                 try:
                     run.tick(rec)
                 except (KeyError, TypeError, ValueError) as exc:  # a tick of another layout, a damaged body
