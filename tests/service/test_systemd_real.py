@@ -360,6 +360,43 @@ def test_security_exposure_of_the_live_unit_is_at_most_2(service):
     assert float(match.group(1)) <= 2.0, run.stdout
 
 
+FLEET_DROPIN = "/etc/systemd/system/rovi.service.d/fleet.conf"
+# A plain TCP listener stands in for the broker (the root has no mosquitto): it keeps the first bytes it gets.
+BROKER_STAND_IN = """
+import socket
+s = socket.socket(); s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1); s.bind(("127.0.0.1", 18830))
+s.listen(1); s.settimeout(30); c, _ = s.accept(); c.settimeout(5)
+open("/run/fleet-probe", "w").write(c.recv(256).hex())
+"""
+
+
+def test_the_fleet_dropin_from_make_install_opens_exactly_the_broker(service, emulator):
+    assert "[Service]" not in read(service, FLEET_DROPIN)  # turbopi.yaml: fleet off, nothing opened
+    assert show(service, "PrivateNetwork")["PrivateNetwork"] == "yes"
+    config = SERVICE_CONFIG + "fleet: {enabled: true, id: box, broker: 'mqtt://127.0.0.1:18830'}\n"
+    service.run("rm -f /run/fleet-probe && cat > /usr/local/lib/broker-stand-in.py", input=BROKER_STAND_IN, check=True)
+    listener = service.spawn(["python3", "/usr/local/lib/broker-stand-in.py"])
+    try:
+        service.run(f"cat > {CONFIG}", input=config, check=True)
+        service.run(f"rovi check -c {CONFIG} --unit-dropin > {FLEET_DROPIN} && systemctl daemon-reload", check=True)
+        props = show(service, "PrivateNetwork", "IPAddressAllow", "RestrictAddressFamilies")
+        assert props["PrivateNetwork"] == "no" and props["IPAddressAllow"] == "127.0.0.1/32", props
+        assert set(props["RestrictAddressFamilies"].split()) == {"AF_UNIX", "AF_INET"}, props
+        start_with(service, config)
+        probe = wait_for(lambda: read(service, "/run/fleet-probe"), 20)
+        assert b"MQTT" in bytes.fromhex(probe) and b"rovi-box" in bytes.fromhex(probe), probe  # an MQTT CONNECT
+        run = service.run(["systemd-analyze", "security", "rovi"])
+        match = re.search(r"Overall exposure level for rovi.service: ([0-9.]+)", run.stdout)
+        assert match, run.output
+        FIGURES["exposure_with_fleet"] = float(match.group(1))
+        assert float(match.group(1)) <= 2.0, run.stdout
+    finally:
+        nspawn.Container.kill_spawned(listener)
+        service.run(["systemctl", "stop", "rovi"], timeout=60)  # the next test starts it closed again
+        service.run(f"cat > {CONFIG}", input=SERVICE_CONFIG, check=True)
+        service.run(f"rovi check -c {CONFIG} --unit-dropin > {FLEET_DROPIN} && systemctl daemon-reload")
+
+
 def test_stop_sends_stop_and_exits_0_within_timeout_stop_sec(service, emulator):
     moving = wait_for(lambda: any(emulator.ask(cmd="state")["motors"]), 10)
     assert moving, "the motors never ran, so their stop would prove nothing"
