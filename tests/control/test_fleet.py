@@ -9,9 +9,10 @@ themselves. Figures (offline time, reconnect time) go to build/fleet-test.json.
 from __future__ import annotations
 
 import json
+import shutil
 import signal
 import subprocess
-import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -26,17 +27,14 @@ pytestmark = [pytest.mark.timeout(240),
 ROBOTS = 10
 FPS = 2.0
 REFUSER = "robot-9"  # fleet.commands_enabled false
+WATCHED, DETECTIONS_HZ = "robot-5", 1.0  # the one with fleet.detections on
 OUTAGE_S = 10.0
 ROOT = Path(__file__).resolve().parents[2]
 FIGURES: dict[str, float] = {}
 
 
-def rovi(*args: str, timeout: float = 30) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "rovi", *args], capture_output=True, text=True, timeout=timeout)
-
-
 def rovi_here(capsys, *args: str) -> tuple[int, str, str]:
-    """The command line in this process (its imports are paid once; ``rovi`` above runs it as a process)."""
+    """The command line in this process: its imports are paid once, not per call (tests/cli runs it as a process)."""
     capsys.readouterr()
     code = main(list(args))
     out = capsys.readouterr()
@@ -57,7 +55,9 @@ def fleet(broker, tmp_path_factory):
     folder = tmp_path_factory.mktemp("robots")
     watcher = Watcher(broker.url)
     robots = [RobotProcess(folder, f"robot-{i}", robot_config(f"robot-{i}", broker.url, fps=FPS,
-                                                              commands=f"robot-{i}" != REFUSER))
+                                                              commands=f"robot-{i}" != REFUSER,
+                                                              detections_hz=DETECTIONS_HZ if f"robot-{i}" == WATCHED
+                                                              else None))
               for i in range(ROBOTS)]  # all started before any is waited for: they boot concurrently
     try:
         t0 = time.monotonic()
@@ -81,15 +81,26 @@ def fresh(watcher, ids, since: float, timeout: float) -> bool:
     return watcher.wait(lambda: all(i in watcher.statuses and watcher.statuses[i][1] > since for i in ids), timeout)
 
 
-def test_ten_robots_appear_in_fleet_status(fleet, broker):
-    run = rovi("fleet", "status", "--broker", broker.url, "--json", "--wait", "1")
-    assert run.returncode == 0, run.stderr
-    robots = {r["id"]: r for r in json.loads(run.stdout)["robots"]}
+def test_ten_robots_appear_in_fleet_status(fleet, broker, capsys):
+    code, out, err = rovi_here(capsys, "fleet", "status", "--broker", broker.url, "--json", "--wait", "1")
+    assert code == 0, err
+    robots = {r["id"]: r for r in json.loads(out)["robots"]}
     assert sorted(robots) == sorted(f"robot-{i}" for i in range(ROBOTS))
     for r in robots.values():
         assert r["online"] and r["state"] == "running" and r["link"] == "up", r
         assert 0 <= r["age_s"] < 5, r  # published every 0.5 s; retained, so the age says how fresh
         assert r["pose"] is not None and r["fps"] > 0
+
+
+def test_detections_come_only_from_the_robot_that_opted_in_and_at_most_at_its_rate(fleet):
+    watcher, _ = fleet
+    assert watcher.wait(lambda: len(watcher.detections.get(WATCHED, [])) >= 3, 10)
+    assert set(watcher.detections) == {WATCHED}
+    got = watcher.detections[WATCHED]
+    span = got[-1][1] - got[0][1]
+    assert (len(got) - 1) / span <= DETECTIONS_HZ * 1.5, [t for _, t in got]  # arrival jitter, not the rate
+    first = got[0][0]
+    assert first["items"] and first["items"][0]["detector"] == "color" and first["items"][0]["label"] == "red", first
 
 
 def test_a_command_reaches_only_its_robot(fleet, broker, capsys):
@@ -165,3 +176,26 @@ def test_a_broker_outage_leaves_the_robots_driving_and_they_reconnect_by_themsel
     assert watcher.wait(lambda: all(watcher.status(i)["fleet"]["queued"] == 0 for i in alive), 5)
     assert all(watcher.status(i)["fleet"]["dropped"] == 0 for i in alive)
     assert {e["id"] for e in watcher.events if e["event"] == "fleet_down"}
+
+
+def test_the_login_of_the_config_reaches_a_broker_that_wants_one(tmp_path, capsys):
+    # mosquitto started as root runs as user mosquitto: the file must be readable by it, out of pytest's 0700 tmp
+    shared = Path(tempfile.mkdtemp(prefix="rovi-fleet-"))
+    shared.chmod(0o755)
+    passwd = shared / "passwd"
+    subprocess.run(["mosquitto_passwd", "-b", "-c", str(passwd), "teacher", "s3cret"], check=True, timeout=10)
+    passwd.chmod(0o644)
+    box = Mosquitto(tmp_path, password_file=passwd).start()
+    try:
+        def status_with(password: str) -> tuple[int, str, str]:
+            (tmp_path / "pw").write_text(password + "\n")
+            (tmp_path / "c.yaml").write_text(f"fleet: {{broker: '{box.url}', username: teacher, password_file: pw}}\n")
+            return rovi_here(capsys, "fleet", "status", "-c", str(tmp_path / "c.yaml"), "--wait", "0.2", "--json")
+
+        code, out, err = status_with("s3cret")
+        assert code == 0 and json.loads(out) == {"broker": box.url, "robots": []}, err
+        code, out, err = status_with("wrong")
+        assert code == 1 and "refused the connection" in err, err
+    finally:
+        box.stop()
+        shutil.rmtree(shared)

@@ -36,10 +36,11 @@ def free_port() -> int:
 class Mosquitto:
     """Debian's mosquitto as a child process: ``listener PORT 127.0.0.1`` and ``allow_anonymous true``."""
 
-    def __init__(self, folder: Path, port: int | None = None, nodelay: bool = False):
+    def __init__(self, folder: Path, port: int | None = None, nodelay: bool = False, password_file: Path | None = None):
         self.folder = Path(folder)
         self.port = port or free_port()
         self.nodelay = nodelay  # set_tcp_nodelay: off in Debian's default config
+        self.password_file = password_file  # mosquitto_passwd's file: then a login is needed
         self.proc: subprocess.Popen | None = None
 
     @property
@@ -51,7 +52,8 @@ class Mosquitto:
         if exe is None:
             raise RoviError("mosquitto is not installed (apt-get install mosquitto)")
         conf = self.folder / "mosquitto.conf"
-        conf.write_text(f"listener {self.port} 127.0.0.1\nallow_anonymous true\n"
+        login = f"allow_anonymous false\npassword_file {self.password_file}\n" if self.password_file else ""
+        conf.write_text(f"listener {self.port} 127.0.0.1\n" + (login or "allow_anonymous true\n")
                         + ("set_tcp_nodelay true\n" if self.nodelay else ""))
         log = open(self.folder / "mosquitto.log", "ab")
         self.proc = subprocess.Popen([exe, "-c", str(conf)], stdout=log, stderr=subprocess.STDOUT,
@@ -81,7 +83,7 @@ class Mosquitto:
 
 
 def robot_config(robot_id: str, broker: str, keepalive_s: int = KEEPALIVE_S, status_period_s: float = 0.5,
-                 fps: float = 2.0, commands: bool = True) -> str:
+                 fps: float = 2.0, commands: bool = True, detections_hz: float | None = None) -> str:
     """A small robot: 160x120 synthetic camera with a red ball right of centre (colour tracking keeps turning
     toward it, so motor commands flow all the time), the in-process emulator, no control socket."""
     return f"""
@@ -107,6 +109,8 @@ fleet:
   keepalive_s: {keepalive_s}
   status_period_s: {status_period_s}
   commands_enabled: {str(commands).lower()}
+  detections: {str(detections_hz is not None).lower()}
+  detections_hz: {detections_hz or 1.0}
   reconnect_min_s: 0.2
   reconnect_max_s: 1.0
 """
@@ -153,12 +157,13 @@ class Watcher:
         self.statuses: dict[str, tuple[dict, float]] = {}
         self.results: dict[str, tuple[dict, float]] = {}
         self.events: list[dict] = []
+        self.detections: dict[str, list[tuple[dict, float]]] = {}
         self.echoes: dict[str, float] = {}
         broker = parse_broker(url)
         self.client = fleet.make_client(broker, f"watcher-{secrets.token_hex(4)}")
         self.client.on_message = self._on_message
         self.client.on_connect = lambda c, *a: c.subscribe([(fleet.topic("+", k), 1) for k in
-                                                            (fleet.STATUS, fleet.RESULT, fleet.EVENTS)] + [("bench/echo", 1)])
+                                                            (fleet.STATUS, fleet.RESULT, fleet.EVENTS, fleet.DETECTIONS)] + [("bench/echo", 1)])
         self.client.reconnect_delay_set(0.2, 1.0)
         self.client.connect_async(broker.host, broker.port, keepalive=10)
         self.client.loop_start()
@@ -180,6 +185,8 @@ class Watcher:
                 self.results[str(obj.get("id"))] = (obj, now)
             elif msg.topic.endswith("/" + fleet.EVENTS):
                 self.events.append(obj)
+            elif msg.topic.endswith("/" + fleet.DETECTIONS):
+                self.detections.setdefault(robot, []).append((obj, now))
             elif robot is not None:
                 self.statuses[robot] = (obj, now)
             self.cond.notify_all()
