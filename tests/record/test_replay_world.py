@@ -89,3 +89,18 @@ def test_killed_recording_replays_to_its_last_chunk(avoid_run, tmp_path, capsys)
     out = json.loads(captured.out)
     assert 0 < out["ticks"] < total and out["differing"] == 0
     assert "last complete chunk" in out["truncated"] and "warning:" in captured.err
+
+
+def test_every_recorded_image_finds_its_tick(avoid_run, tmp_path, capsys):
+    """REC's writer and replay's reader agree on the pairing: each image is re-run and exported with its tick."""
+    from rovi.record import channels
+
+    images = sum(1 for _ in Recording(avoid_run).messages((channels.IMAGE,)))
+    flagged = sum(1 for r in Recording(avoid_run).ticks() if r.body["image_recorded"])
+    assert images > 5 and flagged == images
+    out_dir = tmp_path / "export"
+    assert main(["replay", str(avoid_run), "--detections", "rerun", "--export", str(out_dir), "--no-video",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["frames_rerun"] == images and out["export"]["frames"] == images
+    assert len(list((out_dir / "frames").glob("*.jpg"))) == images
