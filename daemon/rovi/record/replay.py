@@ -2,15 +2,16 @@
 
 Per recorded tick, in file order, the way ``rovi.service.pipeline.Pipeline.step`` does it:
 
-1. a tick that processed a frame: the detectors run again on the recorded image; when the image was
-   not recorded (``record.image_every``), the tick's recorded detections stand in (counted: a
-   detector with state, a tracker or a vote, then misses that frame as it would not live);
+1. a tick that processed a frame: the detectors run again on the recorded image, or the tick's recorded
+   detections stand in (``detections``: ``auto`` re-runs only when every frame's image is in the file,
+   since a tracker or a vote that misses frames, its ids mixed with the live ones, decides otherwise);
 2. the Perception is the tick's recorded non-vision fields (sonar, pose, link) with the latest frame's
    detections, fresh when ``t - frame_t <= pipeline.stale_s`` of the config replayed (the recorded
    ``t`` is the clock: nothing here reads the machine's);
-3. the behaviours propose and the arbiter decides at that ``t`` (a camera loss stops, a camera coming
-   back resets the behaviours, as live); the decision is compared with the recorded one by
-   ``channels.decision_key`` (source, motor values, stop).
+3. the behaviours the tick ran propose (the control core's gate replayed from its recorded proposal)
+   and the arbiter decides at that ``t`` (a camera loss stops, a camera coming back resets the
+   behaviours, as live); the decision is compared with the recorded one by ``channels.decision_key``
+   (source, motor values, stop), or within ``motor_tolerance``.
 
 Behaviours are deterministic given their Perceptions (tests/record/test_replay_determinism.py holds
 them to it). Detectors are too, given the same frames, except what a JPEG changes: a recorded image
@@ -40,6 +41,7 @@ from rovi.record import channels
 from rovi.record.reader import Recording, TickRecord
 from rovi.vision.base import Detection
 from rovi.vision.pool import DetectorPool
+
 
 @dataclass
 class Divergence:
