@@ -3,8 +3,9 @@
 ``record_run`` plays the pipeline's decision path live on rendered frames (a red ball sliding across
 the view, the sonar reading a wall that comes near) and writes every tick, its image and the config
 as the recorder's contract lays them out. Frames are written as PNG so that re-running the detectors
-on them sees exactly the live frames: these fixtures test replay's plumbing and diffing; the JPEG
-case is the world-run recording (tests/record/test_replay_world.py).
+on them sees exactly the live frames: these fixtures test replay's plumbing and diffing; a recording by
+the daemon itself, through REC's writer, is tests/record/test_replay_world.py (what JPEG frames change
+in re-run detections is measured in docs/record.md, not asserted).
 """
 
 from __future__ import annotations
