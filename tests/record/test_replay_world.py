@@ -104,3 +104,12 @@ def test_every_recorded_image_finds_its_tick(avoid_run, tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["frames_rerun"] == images and out["export"]["frames"] == images
     assert len(list((out_dir / "frames").glob("*.jpg"))) == images
+
+
+def test_reader_gives_the_link_traffic(avoid_run):
+    """Commands sent, their acks and the telemetry received come back in file order."""
+    link = list(Recording(avoid_run).link())
+    sent = [r for r in link if r.topic == "/rovi/link/tx" and r.body["type"] == "SET_MOTORS"]
+    acked = {r.body["seq"] for r in link if r.topic == "/rovi/link/ack" and r.body["result"] == "ok"}
+    assert len(sent) > 20 and {r.body["seq"] for r in sent} <= acked | {sent[-1].body["seq"]}
+    assert {"ENCODERS", "SONAR"} <= {r.body["type"] for r in link if r.topic == "/rovi/link/rx"}
