@@ -63,7 +63,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                            "(values are YAML). The robot obeys only with fleet.commands_enabled.")
     common(send)
     send.add_argument("id", type=_robot_id, help="the robot (its fleet.id)")
-    send.add_argument("op", help="a control-core operation (status, run, estop, resume, enable, disable, set, target, ...)")
+    send.add_argument("op", help="a control-core operation (status, run, estop, resume, enable, disable, set, "
+                                 "target, ...)")
     send.add_argument("args", nargs="*", metavar="KEY=VALUE", type=_assignment, help="its arguments")
     send.add_argument("--timeout", type=SECONDS, default=5.0, help="seconds to wait for the answer (default 5)")
     send.add_argument("--client", default="fleet-cli", help="your name in the robot's log (default fleet-cli)")

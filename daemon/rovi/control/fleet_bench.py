@@ -62,7 +62,8 @@ class Mosquitto:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
-                raise RoviError(f"mosquitto exited {self.proc.returncode}: {(self.folder / 'mosquitto.log').read_text()}")
+                log_text = (self.folder / "mosquitto.log").read_text()
+                raise RoviError(f"mosquitto exited {self.proc.returncode}: {log_text}")
             try:
                 socket.create_connection(("127.0.0.1", self.port), 0.2).close()
                 return self
@@ -162,8 +163,8 @@ class Watcher:
         broker = parse_broker(url)
         self.client = fleet.make_client(broker, f"watcher-{secrets.token_hex(4)}")
         self.client.on_message = self._on_message
-        self.client.on_connect = lambda c, *a: c.subscribe([(fleet.topic("+", k), 1) for k in
-                                                            (fleet.STATUS, fleet.RESULT, fleet.EVENTS, fleet.DETECTIONS)] + [("bench/echo", 1)])
+        topics = [(fleet.topic("+", k), 1) for k in (fleet.STATUS, fleet.RESULT, fleet.EVENTS, fleet.DETECTIONS)]
+        self.client.on_connect = lambda c, *a: c.subscribe(topics + [("bench/echo", 1)])  # again on each reconnect
         self.client.reconnect_delay_set(0.2, 1.0)
         self.client.connect_async(broker.host, broker.port, keepalive=10)
         self.client.loop_start()

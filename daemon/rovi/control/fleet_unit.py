@@ -25,7 +25,8 @@ def unit_dropin(config, resolv_conf: Path = RESOLV_CONF) -> str:
     head = HEADER.format(source=config.source)
     fleet = config.fleet
     if not fleet.enabled:
-        return head + "# fleet.enabled is false: nothing is opened (the unit keeps PrivateNetwork=yes, IPAddressDeny=any).\n"
+        return head + ("# fleet.enabled is false: nothing is opened "
+                       "(the unit keeps PrivateNetwork=yes, IPAddressDeny=any).\n")
     broker = parse_broker(fleet.broker)
     literal = _literal(broker.host)
     addresses = [literal] if literal else _resolve(broker.host, broker.port)
