@@ -178,10 +178,16 @@ def test_a_broker_outage_leaves_the_robots_driving_and_they_reconnect_by_themsel
     assert {e["id"] for e in watcher.events if e["event"] == "fleet_down"}
 
 
-def test_the_login_of_the_config_reaches_a_broker_that_wants_one(tmp_path, capsys):
-    # mosquitto started as root runs as user mosquitto: the file must be readable by it, out of pytest's 0700 tmp
+def readable_by_mosquitto() -> Path:
+    """mosquitto started as root runs as user mosquitto: its files go in a folder it can read, out of pytest's
+    0700 tmp; the caller removes it."""
     shared = Path(tempfile.mkdtemp(prefix="rovi-fleet-"))
     shared.chmod(0o755)
+    return shared
+
+
+def test_the_login_of_the_config_reaches_a_broker_that_wants_one(tmp_path, capsys):
+    shared = readable_by_mosquitto()
     passwd = shared / "passwd"
     subprocess.run(["mosquitto_passwd", "-b", "-c", str(passwd), "teacher", "s3cret"], check=True, timeout=10)
     passwd.chmod(0o644)
@@ -196,6 +202,32 @@ def test_the_login_of_the_config_reaches_a_broker_that_wants_one(tmp_path, capsy
         assert code == 0 and json.loads(out) == {"broker": box.url, "robots": []}, err
         code, out, err = status_with("wrong")
         assert code == 1 and "refused the connection" in err, err
+    finally:
+        box.stop()
+        shutil.rmtree(shared)
+
+
+def test_mqtts_with_the_configs_ca_file_checks_the_brokers_certificate(tmp_path, capsys):
+    shared = readable_by_mosquitto()
+    cert, key = shared / "broker.pem", shared / "broker.key"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes",
+                    "-days", "1", "-subj", "/CN=127.0.0.1", "-addext", "subjectAltName=IP:127.0.0.1",
+                    "-keyout", str(key), "-out", str(cert)], check=True, capture_output=True, timeout=30)
+    key.chmod(0o644)
+    other = tmp_path / "other.pem"  # a CA that did not sign the broker's certificate
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes",
+                    "-days", "1", "-subj", "/CN=other", "-keyout", str(tmp_path / "other.key"), "-out", str(other)],
+                   check=True, capture_output=True, timeout=30)
+    box = Mosquitto(tmp_path, tls=(cert, key)).start()
+    try:
+        def status_with(ca: Path) -> tuple[int, str, str]:
+            (tmp_path / "c.yaml").write_text(f"fleet: {{broker: '{box.url}', ca_file: '{ca}'}}\n")
+            return rovi_here(capsys, "fleet", "status", "-c", str(tmp_path / "c.yaml"), "--wait", "0.2", "--json")
+
+        code, out, err = status_with(cert)
+        assert code == 0 and json.loads(out)["broker"].startswith("mqtts://"), err
+        code, out, err = status_with(other)
+        assert code == 1 and "certificate verify failed" in err, err
     finally:
         box.stop()
         shutil.rmtree(shared)

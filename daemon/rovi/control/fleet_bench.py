@@ -36,16 +36,18 @@ def free_port() -> int:
 class Mosquitto:
     """Debian's mosquitto as a child process: ``listener PORT 127.0.0.1`` and ``allow_anonymous true``."""
 
-    def __init__(self, folder: Path, port: int | None = None, nodelay: bool = False, password_file: Path | None = None):
+    def __init__(self, folder: Path, port: int | None = None, nodelay: bool = False, password_file: Path | None = None,
+                 tls: tuple[Path, Path] | None = None):
         self.folder = Path(folder)
         self.port = port or free_port()
         self.nodelay = nodelay  # set_tcp_nodelay: off in Debian's default config
         self.password_file = password_file  # mosquitto_passwd's file: then a login is needed
+        self.tls = tls  # (certificate, key): an mqtts:// listener
         self.proc: subprocess.Popen | None = None
 
     @property
     def url(self) -> str:
-        return f"mqtt://127.0.0.1:{self.port}"
+        return f"{'mqtts' if self.tls else 'mqtt'}://127.0.0.1:{self.port}"
 
     def start(self, timeout: float = 10.0) -> "Mosquitto":
         exe = shutil.which("mosquitto") or ("/usr/sbin/mosquitto" if os.path.exists("/usr/sbin/mosquitto") else None)
@@ -53,7 +55,8 @@ class Mosquitto:
             raise RoviError("mosquitto is not installed (apt-get install mosquitto)")
         conf = self.folder / "mosquitto.conf"
         login = f"allow_anonymous false\npassword_file {self.password_file}\n" if self.password_file else ""
-        conf.write_text(f"listener {self.port} 127.0.0.1\n" + (login or "allow_anonymous true\n")
+        tls = f"certfile {self.tls[0]}\nkeyfile {self.tls[1]}\n" if self.tls else ""
+        conf.write_text(f"listener {self.port} 127.0.0.1\n" + (login or "allow_anonymous true\n") + tls
                         + ("set_tcp_nodelay true\n" if self.nodelay else ""))
         log = open(self.folder / "mosquitto.log", "ab")
         self.proc = subprocess.Popen([exe, "-c", str(conf)], stdout=log, stderr=subprocess.STDOUT,
