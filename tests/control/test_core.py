@@ -242,3 +242,22 @@ def test_a_line_detector_that_picks_its_colour_is_left_alone_by_the_tuner(tmp_pa
     finally:
         tuner.close()
         pool.close()
+
+
+def test_a_detector_whose_draw_fails_leaves_the_live_view_going_and_is_logged_once(served, core, caplog, monkeypatch):
+    from rovi.control.web import Frames
+
+    assert wait_until(lambda: core.pipeline.latest is not None and core.pipeline.latest.detections, 5)
+    latest = core.pipeline.latest
+    broken = next(d for d in core.daemon.pool.detectors if any(x.detector == d.name for x in latest.detections))
+
+    def fail(image, detections):
+        raise ValueError("bad draw")
+
+    monkeypatch.setattr(broken, "draw", fail)
+    frames = Frames(core, 80)
+    with caplog.at_level("ERROR", logger="rovi.control"):
+        for _ in range(3):
+            assert frames.annotate(latest).shape == latest.image.shape
+    assert [r.getMessage() for r in caplog.records if "draw() failed" in r.getMessage()] == [
+        f"live view: {broken.name}'s draw() failed; its marks are left out"]

@@ -81,6 +81,7 @@ class Frames:
         self._cache: dict[tuple, tuple[int, bytes]] = {}
         self._lock = threading.Lock()
         self.encoded = 0  # JPEGs made (a figure for the docs: none while nobody watches)
+        self._draw_failed: set[str] = set()  # detectors whose draw() raised: logged once each
 
     def seq(self) -> int | None:
         latest = self.core.pipeline.latest
@@ -122,8 +123,10 @@ class Frames:
             if mine:
                 try:
                     out = d.draw(out, mine)
-                except Exception:  # a detector's drawing must not end the stream
-                    pass
+                except Exception:  # a detector's drawing must not end the stream; said once per detector
+                    if d.name not in self._draw_failed:
+                        self._draw_failed.add(d.name)
+                        log.exception("live view: %s's draw() failed; its marks are left out", d.name)
         return out
 
 
