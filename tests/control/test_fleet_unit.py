@@ -10,12 +10,13 @@ import time
 
 import pytest
 
-from rovi.config import load_text
+from rovi.config import load_config, load_text
 from rovi.control.fleet_bench import free_port
 from rovi.control.fleet_unit import unit_dropin
 from rovi.control.mqtt import Outbox, Outgoing
 from rovi.errors import ConfigError
 from rovi.link.control import wait_until
+from rovi.resources import data_path
 from tests.control.conftest import ME, start_daemon, stop_daemon, turning
 from tests.service.test_systemd import ANALYZE, needs_analyze, unit_root
 
@@ -24,6 +25,12 @@ def problems(text: str) -> list[str]:
     with pytest.raises(ConfigError) as err:
         load_text(text, "f.yaml")
     return err.value.problems
+
+
+def test_the_shipped_fleet_example_needs_no_hardware_and_has_the_fleet_on():
+    config = load_config(data_path("examples", "fleet.yaml"))
+    assert config.camera.source == "synthetic" and config.link.port == "emulator"
+    assert config.fleet.enabled and config.fleet.broker == "mqtt://127.0.0.1:1883"
 
 
 def test_fleet_is_off_and_refuses_commands_by_default():
