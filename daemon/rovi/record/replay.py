@@ -427,6 +427,8 @@ PROPOSAL_TOL = 1e-4  # a proposal's number this close counts as unchanged (recor
 
 
 def _close(a: Any, b: Any) -> bool:
+    if a == b:  # the common case, without the walk
+        return True
     if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool) \
             and not isinstance(b, bool):
         return abs(a - b) <= PROPOSAL_TOL * max(1.0, abs(a), abs(b))
