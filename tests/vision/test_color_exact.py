@@ -1,11 +1,11 @@
-"""The colour detector's shortcuts (lookup table, grid, boxes per cluster) change nothing:
-every blob equals the plain route's (OpenCV conversion, inRange, whole-mask cleaning and
-contours), on the benchmark's frames and on the floor scenes, for several parameter sets."""
+"""The colour detector's shortcuts (lookup table, grid, boxes around the grid hits) change
+nothing: every blob equals the plain route's (OpenCV conversion, inRange, whole-mask cleaning
+and contours), on the benchmark's frames and on the floor scenes, for several parameter sets."""
 
 import numpy as np
 import pytest
 
-from rovi.vision import bench, floors, masks
+from rovi.vision import bench, floors
 from rovi.vision.color import ColorDetector
 
 
@@ -21,21 +21,9 @@ def frames():
     ("hiwonder.yaml", dict(colors=list(floors.COLORS), max_blobs=0, min_area=0)),  # every speck
 ])
 def test_blobs_equal_the_whole_frame_route(frames, thresholds, params):
-    split = []
-    real = masks._clusters
-
-    def spy(*args):
-        out = real(*args)
-        split.append(out is not None)
-        return out
-
     detector = ColorDetector(ColorDetector.Params(thresholds=thresholds, **params))
-    masks._clusters = spy
-    try:
-        for i, frame in enumerate(frames):
-            detector.reset()
-            ours = detector.detect(frame)
-            assert bench.same_blobs(ours, bench.whole_frame_blobs(detector, frame)), i
-    finally:
-        masks._clusters = real
-    assert any(split)  # the bench frames' ball and lamp of one colour come in two boxes
+    for i, frame in enumerate(frames):
+        detector.reset()
+        ours = detector.detect(frame)
+        assert bench.same_blobs(ours, bench.whole_frame_blobs(detector, frame)), i
+        assert ours or i >= 12  # every benchmark frame has its balls

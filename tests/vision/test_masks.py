@@ -137,58 +137,22 @@ def test_detectors_share_one_table_and_keep_exact_masks(noise):
     assert len({first.bit("a"), first.bit("b"), first.bit("c"), second.bit("d")}) == 4
 
 
-@pytest.mark.parametrize("shape", [(90, 120), (89, 121), (91, 119)])
-def test_colour_regions_see_a_strip_along_the_bottom_and_right_edges(shape):
-    """Beyond the frame's edge an erosion counts pixels as the colour, so a strip two pixels
-    deep along the bottom or right edge survives a 3x3 opening though it holds no pixel of
-    the every-third grid when the last row (column) is not on it: it must still be found."""
+@pytest.mark.parametrize("shape", [(90, 120), (89, 121), (91, 119), (92, 118), (240, 320)])
+def test_colour_regions_see_the_thinnest_strip_along_every_edge(shape):
+    """Beyond the frame's edge an erosion counts pixels as the colour, so a strip along an edge
+    thinner than the opening (open // 2 + 1 at the bottom and right, open - open // 2 at the
+    top and left) survives it. It holds no pixel of a grid of every open-th row started at 0
+    when the last row is not on it (at 320x240 the bottom strip was lost): it must be found."""
     classifier = masks.ColorClassifier(thresholds.load("lab.yaml").select(["red"]))
     h, w = shape
-    for vertical in (False, True):
-        image = np.full((h, w, 3), 128, np.uint8)
-        if vertical:
-            image[20:60, w - 2:] = (0, 0, 220)
-        else:
-            image[h - 2:, 30:70] = (0, 0, 220)
-        whole = masks.clean(classifier.mask(classifier.bits(image), "red"), 3)
-        assert whole.any()
-        assert np.array_equal(_rebuilt(whole.shape, masks.colour_regions(classifier, image, 3)[0]) > 0, whole > 0)
-        boxes = masks.colour_boxes(classifier, image, 3)[0]
-        assert np.array_equal(sum(_rebuilt(whole.shape, b) for b in boxes) > 0, whole > 0)
-
-
-@pytest.mark.parametrize("open_size", [2, 3, 4, 5])
-def test_colour_boxes_equal_cleaning_the_whole_frame(open_size):
-    """Boxes per cluster of grid hits lose nothing and never cut a piece: rings (a piece in
-    another's hole), bars, speckle, pieces at every edge; the split is exercised."""
-    lab = thresholds.load("lab.yaml")
-    classifier = masks.ColorClassifier(lab.select(["red", "green", "blue", "yellow"]))
-    paints = np.array([(0, 0, 220), (0, 200, 0), (220, 0, 0), (30, 200, 220)], np.uint8)
-    rng = np.random.default_rng(9)
-    splits = 0
-    for trial in range(60):
-        h, w = int(rng.integers(60, 160)), int(rng.integers(60, 220))
-        image = np.full((h, w, 3), 128, np.uint8)
-        for _ in range(rng.integers(0, 12)):
-            paint = tuple(int(v) for v in paints[rng.integers(0, 4)])
-            x, y = int(rng.integers(-10, w + 10)), int(rng.integers(-10, h + 10))
-            kind = rng.integers(0, 3)
-            if kind == 0:
-                cv2.circle(image, (x, y), int(rng.integers(1, 20)), paint, -1)
-            elif kind == 1:
-                cv2.circle(image, (x, y), int(rng.integers(5, 30)), paint, int(rng.integers(2, 6)))
-            else:
-                cv2.rectangle(image, (x, y), (x + int(rng.integers(1, 40)), y + int(rng.integers(1, 6))), paint, -1)
-        speckle = rng.random((h, w)) < rng.uniform(0, 0.05)
-        image[speckle] = paints[rng.integers(0, 4, int(speckle.sum()))]
-        bits = classifier.bits(image)
-        for rng_c, boxes in zip(classifier.ranges, masks.colour_boxes(classifier, image, open_size)):
-            whole = masks.clean(classifier.mask(bits, rng_c.name), open_size)
-            covered = np.zeros(whole.shape, np.int32)
-            for box, x0, y0 in boxes:
-                covered[y0:y0 + box.shape[0], x0:x0 + box.shape[1]] += 1
-            assert covered.max(initial=0) <= 1, (trial, rng_c.name)  # the boxes do not overlap
-            rebuilt = sum((_rebuilt(whole.shape, b) for b in boxes), np.zeros(whole.shape, np.uint8))
-            assert np.array_equal(rebuilt > 0, whole > 0), (trial, rng_c.name)
-            splits += len(boxes) > 1
-    assert splits > 10
+    for open_size in (2, 3, 4, 5):
+        far, near = open_size // 2 + 1, open_size - open_size // 2
+        strips = {"bottom": (slice(h - far, h), slice(30, 70)), "right": (slice(20, 60), slice(w - far, w)),
+                  "top": (slice(0, near), slice(30, 70)), "left": (slice(20, 60), slice(0, near))}
+        for edge, where in strips.items():
+            image = np.full((h, w, 3), 128, np.uint8)
+            image[where] = (0, 0, 220)
+            whole = masks.clean(classifier.mask(classifier.bits(image), "red"), open_size)
+            assert whole.any(), (open_size, edge)
+            region = masks.colour_regions(classifier, image, open_size)[0]
+            assert np.array_equal(_rebuilt(whole.shape, region) > 0, whole > 0), (open_size, edge)

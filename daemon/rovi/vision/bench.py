@@ -108,7 +108,7 @@ def whole_frame_blobs(detector: ColorDetector, frame: np.ndarray) -> list[ColorB
     found = []
     for rng in ranges:
         mask = masks.clean(masks.in_range(converted[rng.space], rng), p.open, p.close)
-        found.extend(blobs_in([(mask, 0, 0)], small, p.min_area, p.max_blobs, detector.name, rng.name))
+        found.extend(blobs_in(mask, small, p.min_area, p.max_blobs, detector.name, rng.name))
     return found
 
 

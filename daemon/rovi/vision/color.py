@@ -94,10 +94,10 @@ class ColorDetector(masks.ColorBased):
     def detect(self, frame: np.ndarray) -> list[Detection]:
         p = self.params
         small = masks.shrink(self.colour_frame(frame), self.size, p.blur)
-        regions = masks.colour_boxes(self.classifier, small.image, p.open, p.close)
+        regions = masks.colour_regions(self.classifier, small.image, p.open, p.close)
         found: list[Detection] = []
-        for name, boxes in zip(self.classifier.names, regions):
-            blobs = blobs_in(boxes, small, p.min_area, p.max_blobs, "color", name)
+        for name, (box, x0, y0) in zip(self.classifier.names, regions):
+            blobs = blobs_in(box, small, p.min_area, p.max_blobs, "color", name, (x0, y0))
             ids = self.trackers[name].update([b.center for b in blobs], self._ids)
             for blob, (track_id, age) in zip(blobs, ids):
                 blob.track_id, blob.age = track_id, age
@@ -137,27 +137,21 @@ class ColorDetector(masks.ColorBased):
         return out
 
 
-def blobs_in(boxes: list[tuple[np.ndarray, int, int]], small: masks.Shrunk, min_area: float, max_blobs: int,
-             detector: str, color: str) -> list[ColorBlob]:
-    """The blobs of a processing-size mask given as boxes (mask, x0, y0) of it (see
-    ``masks.colour_boxes``), largest first, in full-frame units."""
-    found: list[tuple[np.ndarray, int]] = []  # (contour, its box)
-    for k, (mask, ox, oy) in enumerate(boxes):
-        if mask.size:
-            found.extend((c, k) for c in cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE,
-                                                          offset=(ox, oy))[0])
-    if len(boxes) > 1:
-        # the whole mask's order: OpenCV lists outer contours last-found first, and each
-        # starts at its topmost, leftmost pixel
-        found.sort(key=lambda ck: (int(ck[0][0, 0, 1]), int(ck[0][0, 0, 0])), reverse=True)
+def blobs_in(mask: np.ndarray, small: masks.Shrunk, min_area: float, max_blobs: int,
+             detector: str, color: str, offset: tuple[int, int] = (0, 0)) -> list[ColorBlob]:
+    """The blobs of a processing-size mask (or a box of one at ``offset``), largest first,
+    in full-frame units."""
+    if mask.size == 0:
+        return []
+    ox, oy = offset
+    contours = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE, offset=offset)[0]
     sx, sy = small.scale_x, small.scale_y
     limit = min_area / (sx * sy)
-    sized = [(a, i) for i, (c, _) in enumerate(found) if (a := cv2.contourArea(c)) > limit]
+    sized = [(a, i) for i, c in enumerate(contours) if (a := cv2.contourArea(c)) > limit]
     sized.sort(key=lambda ai: -ai[0])  # stable: of equal areas the first contour wins, as in the seed
     out = []
     for area, i in sized[: max_blobs or None]:
-        c, k = found[i]
-        mask, ox, oy = boxes[k]
+        c = contours[i]
         m = cv2.moments(c)
         x, y, w, h = cv2.boundingRect(c)
         cx, cy = (m["m10"] / m["m00"], m["m01"] / m["m00"]) if m["m00"] else (x + w / 2, y + h / 2)

@@ -10,7 +10,6 @@ masks are bit-for-bit those of the seed's ``cvtColor`` + ``inRange``.
 from __future__ import annotations
 
 import functools
-import itertools
 import logging
 import threading
 import types
@@ -144,15 +143,16 @@ class ColorClassifier:
         self._load()
         return self._bits[name]
 
-    def bits(self, bgr: np.ndarray, step: int = 1) -> np.ndarray:
-        """uint8 image of colour bits per pixel (of every ``step``-th row and column); ``mask``
-        picks one colour out of it (the table may hold other detectors' colours too)."""
+    def bits(self, bgr: np.ndarray, step: int = 1, start: tuple[int, int] = (0, 0)) -> np.ndarray:
+        """uint8 image of colour bits per pixel (of every ``step``-th row and column from
+        ``start`` = (x, y)); ``mask`` picks one colour out of it (the table may hold other
+        detectors' colours too)."""
         # Read as a signed int32, a BGRA pixel is (r << 16 | g << 8 | b) - 2**24 because its alpha
         # is 255: a negative index counts from the table's end, so it lands on the same entry and
         # saves masking the alpha off (a pass over the image). The columns are skipped only in
         # the int32 view: OpenCV takes every step-th row as it is, but would copy a BGR image
         # with skipped columns, slowly, pixel by pixel.
-        index = cv2.cvtColor(bgr[::step], cv2.COLOR_BGR2BGRA).view("<i4")[:, ::step, 0]
+        index = cv2.cvtColor(bgr[start[1]::step], cv2.COLOR_BGR2BGRA).view("<i4")[:, start[0]::step, 0]
         return self.table.take(index)
 
     def mask(self, bits: np.ndarray, name: str) -> np.ndarray:
@@ -238,8 +238,8 @@ def colour_regions(classifier: ColorClassifier, image: np.ndarray, open_size: in
 
     An opening keeps only pixels of ``open_size``-square windows that are wholly the colour,
     and every such window holds one pixel of the grid of every ``open_size``-th row and
-    column, the last row and column added (at the bottom and right edges a window is cut
-    short by the frame, and erodes as if the pixels beyond were the colour). So the grid is
+    column, started where the windows cut short by the frame's edges hold one too (they
+    erode as if the pixels beyond were the colour; ``grid_start``). So the grid is
     classified first, and each colour's pixels only in the box around its grid hits, with
     room for the opening, closing and ``margin``: the cleaned masks are exactly those of the
     whole frame, but the table lookup (a third of the colour detector's time) covers the
@@ -248,117 +248,38 @@ def colour_regions(classifier: ColorClassifier, image: np.ndarray, open_size: in
     values = classifier.values
     if open_size < 2:  # nothing guarantees a grid hit: classify every pixel
         return clean_regions(classifier.bits(image), values, open_size, close_size, margin)
-    grid = _Grid(classifier, image, open_size, close_size, margin)
+    step = open_size
+    # a pixel the erosion keeps lies within step // 2 of a grid hit, and its window within
+    # 2 * (step // 2); the dilation brings the kept pixels no further out, the closing adds
+    # 2 * (close_size // 2). One pixel more keeps the blanked box edge clear of all of them.
+    reach = 2 * (step // 2) + 2 * (close_size // 2) + 1 + margin
+    h, w = image.shape[:2]
+    ox, oy = grid_start(w, step), grid_start(h, step)
     out = []
+    grid = classifier.bits(image, step, (ox, oy))
     for value in values:
         # the grid is small: boundingRect on it is cheaper than projections
-        gx, gy, gw, gh = cv2.boundingRect(np.bitwise_and(grid.bits, value))
-        out.append(grid.region(value, (gx, gy, gx + gw, gy + gh)) if gw else (image[:0, :0, 0], 0, 0))
-    return out
-
-
-@functools.lru_cache(maxsize=8)
-def _grid_map(h: int, w: int, step: int) -> tuple[np.ndarray, list[int], list[int]]:
-    """``cv2.remap`` map (int16 x, y) gathering every ``step``-th row and column and the last
-    ones, in one pass; and those columns and rows."""
-    ys, xs = list(range(0, h, step)), list(range(0, w, step))
-    if ys[-1] != h - 1:
-        ys.append(h - 1)
-    if xs[-1] != w - 1:
-        xs.append(w - 1)
-    mx, my = np.meshgrid(np.array(xs, np.int16), np.array(ys, np.int16))
-    return np.dstack((mx, my)), xs, ys
-
-
-class _Grid:
-    """The colour bits of every ``step``-th row and column and of the last ones, and the
-    cleaned mask of a colour in the box around a range of grid cells."""
-
-    def __init__(self, classifier: ColorClassifier, image: np.ndarray, step: int, close_size: int, margin: int):
-        self.classifier, self.image, self.open, self.close = classifier, image, step, close_size
-        where, self.xs, self.ys = _grid_map(*image.shape[:2], step)
-        self.bits = classifier.bits(cv2.remap(image, where, None, cv2.INTER_NEAREST))
-        # a pixel the erosion keeps lies within step // 2 of a grid hit, and its window within
-        # 2 * (step // 2); the dilation brings the kept pixels no further out, the closing adds
-        # 2 * (close_size // 2). One pixel more keeps the blanked box edge clear of all of them.
-        self.reach = 2 * (step // 2) + 2 * (close_size // 2) + 1 + margin
-
-    def pixels(self, cells: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
-        """The pixel box (x0, y0, x1, y1), inclusive and not clipped to the frame, that the
-        hits in grid cells [x0, x1) x [y0, y1) can reach."""
-        cx0, cy0, cx1, cy1 = cells
-        r = self.reach
-        return self.xs[cx0] - r, self.ys[cy0] - r, self.xs[cx1 - 1] + r, self.ys[cy1 - 1] + r
-
-    def region(self, value: int, cells: tuple[int, int, int, int]) -> tuple[np.ndarray, int, int]:
-        """(cleaned mask of colour bit ``value``, x0, y0) in the box of ``cells``."""
-        h, w = self.image.shape[:2]
-        x0, y0, x1, y1 = self.pixels(cells)
-        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1 + 1), min(h, y1 + 1)
-        mask = self.classifier.bits(self.image[y0:y1, x0:x1])
+        gx, gy, gw, gh = cv2.boundingRect(np.bitwise_and(grid, value))
+        if gw == 0:
+            out.append((image[:0, :0, 0], 0, 0))
+            continue
+        x0, y0 = max(0, ox + gx * step - reach), max(0, oy + gy * step - reach)
+        x1 = min(w, ox + (gx + gw - 1) * step + reach + 1)
+        y1 = min(h, oy + (gy + gh - 1) * step + reach + 1)
+        mask = classifier.bits(image[y0:y1, x0:x1])
         np.bitwise_and(mask, value, out=mask)
         _blank_cut_edges(mask, x0 > 0, y0 > 0, x1 < w, y1 < h)
-        return clean(mask, self.open, self.close), x0, y0
-
-
-# Splitting a colour's box pays once the box holds this many grid cells: below it, the work per
-# extra box (a lookup, a cleaning and a contour search) costs more than the pixels it saves.
-_SPLIT_CELLS = 150
-_MAX_SPLIT = 6  # more clusters than this (speckle) are looked up in one box
-
-
-def colour_boxes(classifier: ColorClassifier, image: np.ndarray, open_size: int = 0,
-                 close_size: int = 0) -> list[list[tuple[np.ndarray, int, int]]]:
-    """Like ``colour_regions``, but each colour's pixels may come in several boxes, one per
-    cluster of grid hits, so that a ball and a far lamp of one colour are looked up and
-    cleaned in two small boxes instead of the wide one around both.
-
-    A pixel the opening keeps shares an ``open_size`` window, wholly the colour, with a grid
-    hit, so two neighbouring kept pixels have hits at most ``2 * open_size - 1`` apart, and the
-    boxes those hits reach overlap. Clusters of hits are merged while their boxes overlap:
-    then no connected piece of the cleaned mask, nor what its erosion looks at, crosses from one
-    box into another (a piece in the hole of another lies in that one's box), and each box
-    cleans exactly as the whole frame does. A closing joins pieces further apart, so with one (``close_size`` > 1)
-    each colour keeps a single box.
-    """
-    if open_size < 2 or close_size > 1:
-        return [[region] if region[0].size else []
-                for region in colour_regions(classifier, image, open_size, close_size)]
-    grid = _Grid(classifier, image, open_size, close_size, 0)
-    out = []
-    for value in classifier.values:
-        hits = np.bitwise_and(grid.bits, value)
-        gx, gy, gw, gh = cv2.boundingRect(hits)
-        if gw == 0:
-            out.append([])
-            continue
-        cells = None
-        if gw * gh >= _SPLIT_CELLS:
-            cells = _clusters(hits[gy:gy + gh, gx:gx + gw], gx, gy, grid)
-        out.append([grid.region(value, c) for c in cells or [(gx, gy, gx + gw, gy + gh)]])
+        out.append((clean(mask, open_size, close_size), x0, y0))
     return out
 
 
-def _clusters(hits: np.ndarray, gx: int, gy: int, grid: _Grid) -> list[tuple[int, int, int, int]] | None:
-    """Grid-cell boxes (x0, y0, x1, y1) of the 8-connected clusters of ``hits`` (a crop at
-    ``gx, gy``), merged while their pixel boxes overlap; None when that leaves one box or
-    there are too many clusters to be worth it."""
-    n, _, stats, _ = cv2.connectedComponentsWithStats(hits, connectivity=8)
-    if not 2 < n <= _MAX_SPLIT + 1:  # label 0 is the background
-        return None
-    cells = [(gx + x, gy + y, gx + x + bw, gy + y + bh) for x, y, bw, bh, _ in stats[1:].tolist()]
-    merged = True
-    while merged and len(cells) > 1:
-        merged = False
-        for i, j in itertools.combinations(range(len(cells)), 2):
-            a, b = grid.pixels(cells[i]), grid.pixels(cells[j])
-            if a[0] <= b[2] and b[0] <= a[2] and a[1] <= b[3] and b[1] <= a[3]:
-                ca, cb = cells[i], cells[j]
-                cells[i] = (min(ca[0], cb[0]), min(ca[1], cb[1]), max(ca[2], cb[2]), max(ca[3], cb[3]))
-                del cells[j]
-                merged = True
-                break
-    return cells if len(cells) > 1 else None
+def grid_start(n: int, step: int) -> int:
+    """Where the grid of every ``step``-th pixel starts along a side of ``n`` pixels so that
+    every ``step`` window holds one of its pixels, the windows cut short by either edge too
+    (those cover the first ``step - step // 2`` or the last ``step // 2 + 1`` pixels, and the
+    erosion counts the pixels beyond the frame as the colour)."""
+    first = step - 1 - step // 2
+    return next(o for o in range(first + 1) if (n - 1 - o) % step <= step // 2)
 
 
 def _blank_cut_edges(mask: np.ndarray, left: bool, top: bool, right: bool, bottom: bool) -> None:
