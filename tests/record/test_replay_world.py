@@ -113,3 +113,34 @@ def test_reader_gives_the_link_traffic(avoid_run):
     acked = {r.body["seq"] for r in link if r.topic == "/rovi/link/ack" and r.body["result"] == "ok"}
     assert len(sent) > 20 and {r.body["seq"] for r in sent} <= acked | {sent[-1].body["seq"]}
     assert {"ENCODERS", "SONAR"} <= {r.body["type"] for r in link if r.topic == "/rovi/link/rx"}
+
+
+@pytest.fixture(scope="module")
+def color_run(tmp_path_factory) -> Path:
+    """color_track recorded with every frame at JPEG quality 95: the detectors re-run on what was recorded."""
+    tmp = tmp_path_factory.mktemp("color")
+    text = (EXAMPLES / "sim" / "color_track.yaml").read_text()
+    config = tmp / "color_track.yaml"
+    config.write_text(text.replace("../worlds/", f"{EXAMPLES / 'worlds'}/")
+                      + "\nrecord:\n  image_fps: 240\n  jpeg_quality: 95\n")
+    scenario = tmp / "scenario.yaml"
+    scenario.write_text(f"description: color_track, every frame recorded\nworld: {EXAMPLES / 'worlds' / 'ball_still.yaml'}\n"
+                        f"config: {config}\nduration_s: 3\nbackends: [emulator]\n"
+                        "criteria:\n  - {metric: collisions, max: 0}\n")
+    path = tmp / "color.mcap"
+    for attempt in range(2):  # a busy machine can starve the renderer for seconds: then run again once
+        run = subprocess.run([sys.executable, "-m", "rovi", "world", "run", str(scenario), "--record", str(path)],
+                             capture_output=True, text=True, timeout=120)
+        assert path.exists(), run.stderr
+        if sum(1 for r in Recording(path).ticks(images=False) if r.body["image_recorded"]) > 20:
+            return path
+    pytest.fail(f"fewer than 20 frames in two 3 s runs: {run.stdout}")
+
+
+def test_jpeg_frames_rerun_to_within_a_few_ticks_per_second(color_run, capsys):
+    assert main(["replay", str(color_run), "--motor-tolerance", "5", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["detections"] == "rerun" and out["frames_rerun"] == out["frames"] > 20
+    track = next(b for b in out["behaviours"] if b["behaviour"] == "color_track")
+    assert track["won_recorded"] == track["won_replayed"] > 20  # the ball is found on every re-run frame it was live
+    assert out["motor_diff_max"] <= 5
