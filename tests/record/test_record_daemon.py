@@ -77,7 +77,7 @@ def test_a_world_run_records_every_channel_valid_against_its_schema(tmp_path):
     level = rovi_log.level
     rovi_log.setLevel(logging.INFO)  # the daemon's events go to /rovi/log
     try:
-        result = run_scenario(load_scenario("color_track"), "emulator", duration_s=2.0, record=str(path))
+        result = run_scenario(load_scenario("color_track"), "emulator", duration_s=3.0, record=str(path))
     finally:
         rovi_log.setLevel(level)
     assert result.error is None
@@ -96,8 +96,10 @@ def test_a_world_run_records_every_channel_valid_against_its_schema(tmp_path):
                 ch.tick_perception(body)  # replay's view of it builds
         meta = {md.name: md.metadata for md in reader.iter_metadata()}
     assert set(counts) == set(ch.TOPICS), counts
-    assert counts[ch.POSE] == counts[ch.TF] == counts[ch.TICK] > 20
-    assert counts[ch.IMAGE] == counts[ch.DETECTIONS] >= 5  # 5 fps by default
+    # counts kept low: on a loaded 2-core machine the world renders a few frames a second (4 runs at once:
+    # 15 ticks and no frame in 2 world seconds); the first frame processed is always recorded
+    assert counts[ch.POSE] == counts[ch.TF] == counts[ch.TICK] >= 10
+    assert counts[ch.IMAGE] == counts[ch.DETECTIONS] >= 1
     assert counts[ch.LINK_ACK] >= counts[ch.LINK_TX] - 8  # at most a window's worth unanswered at the end
     assert "camera:" in meta[ch.META_CONFIG]["yaml"] and "world:" in meta[ch.META_CONFIG]["effective"]
     assert meta[ch.META_FIRMWARE]["schema_hash"] == meta[ch.META_ROVI]["schema_hash"]

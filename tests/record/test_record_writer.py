@@ -48,12 +48,12 @@ def test_splits_by_size_keeps_the_newest_files_each_with_its_summary(tmp_path):
     cfg = RecordConfig(path=str(tmp_path / "run.mcap"), image_fps=1000.0, jpeg_quality=95, split_mb=0.15, keep_files=2,
                        compression="none", flush_s=0.1)
     rec = Recorder(cfg, {ch.META_ROVI: {"version": "test"}}).start()
-    for chunk in range(12):  # in steps, so the writer keeps up and nothing is dropped
-        feed(rec, 10, t0=100.0 + chunk)
-        while rec._q.qsize():
+    for step in range(20):  # in steps below IMAGES_IN_FLIGHT, so the writer keeps up however loaded the machine
+        feed(rec, 6, t0=100.0 + step)
+        while rec._q.qsize() or rec._images:
             time.sleep(0.01)
     stats = rec.close()
-    assert stats.error == "" and stats.dropped == 0
+    assert stats.error == "" and stats.dropped == 0 and stats.images_skipped == 0 and stats.images == 120
     names = [p.rsplit("/", 1)[1] for p in stats.files]
     assert names[:3] == ["run-0001.mcap", "run-0002.mcap", "run-0003.mcap"] and len(names) >= 4
     left = sorted(p.name for p in tmp_path.iterdir())
