@@ -19,7 +19,7 @@ import jsonschema
 import pytest
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Message, Schema
+from mcap.records import Channel, Message
 from mcap.stream_reader import StreamReader
 
 from rovi.record import channels as ch

@@ -75,13 +75,13 @@ def run(args) -> dict:
         pipeline = _pipeline(config, robot, slot, PipelineStats())
         hook = _TimedHook(recorder)
         arms = {False: _Arm(), True: _Arm()}
+        arm, cpu0, wall0 = arms[False], time.process_time(), time.monotonic()
         next_t = time.monotonic()
         for i in range(2 * per_arm):
             recording = (i // BLOCK) % 2 == 1
             if i % BLOCK == 0:
-                if i:
-                    arm.cpu += time.process_time() - cpu0
-                    arm.wall += time.monotonic() - wall0
+                arm.cpu += time.process_time() - cpu0
+                arm.wall += time.monotonic() - wall0
                 on[0] = recording
                 pipeline.recorder = hook if recording else None
                 arm, cpu0, wall0 = arms[recording], time.process_time(), time.monotonic()
