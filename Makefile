@@ -20,7 +20,7 @@ generate: deps
 test: deps
 	$(MAKE) -C firmware all
 	$(MAKE) -C firmware/sim
-	$(PYTEST) -q --durations=30
+	./tools/run-tests.sh
 
 # rovi in its own venv (/opt/rovi), linked to the unit's ExecStart path. It needs only
 # SERVICE_PACKAGES (not the test toolchain). CONFIG is installed as /etc/rovi/rovi.yaml only if
