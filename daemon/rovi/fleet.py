@@ -56,12 +56,13 @@ def read_password(path: str | None) -> str | None:
 
 
 def make_client(broker: Broker, client_id: str, username: str | None = None, password_file: str | None = None,
-                ca_file: str | None = None):
-    """A paho-mqtt 2.x client for ``broker`` (MQTT 3.1.1, clean session), not yet connected."""
+                ca_file: str | None = None, clean_session: bool = True):
+    """A paho-mqtt 2.x client for ``broker`` (MQTT 3.1.1), not yet connected. ``clean_session=False``: the broker
+    keeps the subscriptions and queues QoS 1 messages while the client is away (a watcher that must miss nothing)."""
     import paho.mqtt.client as mqtt
 
     client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=client_id, protocol=mqtt.MQTTv311,
-                         clean_session=True)
+                         clean_session=clean_session)
     client.connect_timeout = CONNECT_TIMEOUT_S
     client.on_socket_open = _no_delay
     if username is not None:

@@ -9,6 +9,7 @@ themselves. Figures (offline time, reconnect time) go to build/fleet-test.json.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -43,7 +44,7 @@ def rovi_here(capsys, *args: str) -> tuple[int, str, str]:
 
 @pytest.fixture(scope="module")
 def broker(tmp_path_factory):
-    box = Mosquitto(tmp_path_factory.mktemp("broker")).start()
+    box = Mosquitto(tmp_path_factory.mktemp("broker"), persistence=True).start()
     try:
         yield box
     finally:
@@ -53,7 +54,7 @@ def broker(tmp_path_factory):
 @pytest.fixture(scope="module")
 def fleet(broker, tmp_path_factory):
     folder = tmp_path_factory.mktemp("robots")
-    watcher = Watcher(broker.url)
+    watcher = Watcher(broker.url, session=f"fleet-test-{os.getpid()}")
     robots = [RobotProcess(folder, f"robot-{i}", robot_config(f"robot-{i}", broker.url, fps=FPS,
                                                               commands=f"robot-{i}" != REFUSER,
                                                               detections_hz=DETECTIONS_HZ if f"robot-{i}" == WATCHED
@@ -76,9 +77,10 @@ def fleet(broker, tmp_path_factory):
     assert all(c in (0, -signal.SIGKILL) for c in codes.values()), codes
 
 
-def fresh(watcher, ids, since: float, timeout: float) -> bool:
-    """A status from every robot in ``ids`` received after ``since`` (monotonic)."""
-    return watcher.wait(lambda: all(i in watcher.statuses and watcher.statuses[i][1] > since for i in ids), timeout)
+def fresh(watcher, ids, since: float, timeout: float, online: bool = False) -> bool:
+    """A status from every robot in ``ids`` received after ``since`` (monotonic); ``online``: an online one."""
+    return watcher.wait(lambda: all(i in watcher.statuses and watcher.statuses[i][1] > since
+                                    and (not online or watcher.statuses[i][0].get("online")) for i in ids), timeout)
 
 
 def test_ten_robots_appear_in_fleet_status(fleet, broker, capsys):
@@ -151,9 +153,11 @@ def test_a_broker_outage_leaves_the_robots_driving_and_they_reconnect_by_themsel
     broker.stop()
     t_down = time.monotonic()
     time.sleep(OUTAGE_S)
-    broker.start()  # same port, no persistence: the robots must publish their status again themselves
+    # Same port; the broker keeps the watcher's session (persistence), so the watcher misses nothing the robots
+    # send after their reconnect, however the two reconnects race. The robots must publish status again themselves.
+    broker.start()
     t_up = time.monotonic()
-    back = fresh(watcher, alive, t_up, 15)
+    back = fresh(watcher, alive, t_up, 15, online=True)  # the broker's restart first delivers their wills (offline)
     FIGURES["reconnect_after_10s_outage_s"] = round(time.monotonic() - t_up, 2)
     assert back, [i for i in alive if watcher.statuses[i][1] <= t_up]
     for i in alive:
@@ -172,10 +176,10 @@ def test_a_broker_outage_leaves_the_robots_driving_and_they_reconnect_by_themsel
         assert rate_during >= 0.5 * rate_before, (rate_before, rate_during)
         assert any(after["motors"]), after  # still turning toward the ball
     # what the robots said during the outage (fleet_down events) waited in their outboxes and went out after it,
-    # none dropped (the watcher may miss a few: it resubscribes after the restart too)
+    # none dropped
     assert watcher.wait(lambda: all(watcher.status(i)["fleet"]["queued"] == 0 for i in alive), 5)
     assert all(watcher.status(i)["fleet"]["dropped"] == 0 for i in alive)
-    assert {e["id"] for e in watcher.events if e["event"] == "fleet_down"}
+    assert {e["id"] for e in watcher.events if e["event"] == "fleet_down"} == set(alive)
 
 
 def readable_by_mosquitto() -> Path:

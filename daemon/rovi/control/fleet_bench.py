@@ -37,8 +37,10 @@ class Mosquitto:
     """Debian's mosquitto as a child process: ``listener PORT 127.0.0.1`` and ``allow_anonymous true``."""
 
     def __init__(self, folder: Path, port: int | None = None, nodelay: bool = False, password_file: Path | None = None,
-                 tls: tuple[Path, Path] | None = None):
+                 tls: tuple[Path, Path] | None = None, persistence: bool = False):
         self.folder = Path(folder)
+        # persistence: sessions and their queued messages survive a restart (saved on SIGTERM, loaded on start)
+        self.persistence = persistence
         self.port = port or free_port()
         self.nodelay = nodelay  # set_tcp_nodelay: off in Debian's default config
         self.password_file = password_file  # mosquitto_passwd's file: then a login is needed
@@ -57,7 +59,10 @@ class Mosquitto:
         login = f"allow_anonymous false\npassword_file {self.password_file}\n" if self.password_file else ""
         tls = f"certfile {self.tls[0]}\nkeyfile {self.tls[1]}\n" if self.tls else ""
         conf.write_text(f"listener {self.port} 127.0.0.1\n" + (login or "allow_anonymous true\n") + tls
-                        + ("set_tcp_nodelay true\n" if self.nodelay else ""))
+                        + ("set_tcp_nodelay true\n" if self.nodelay else "")
+                        + (f"persistence true\npersistence_location {self.folder}/\n" if self.persistence else "")
+                        # as root it would drop to user mosquitto, which cannot write pytest's 0700 folders
+                        + ("user root\n" if self.persistence and os.geteuid() == 0 else ""))
         log = open(self.folder / "mosquitto.log", "ab")
         self.proc = subprocess.Popen([exe, "-c", str(conf)], stdout=log, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL)
@@ -156,7 +161,9 @@ class RobotProcess:
 class Watcher:
     """A client that keeps every robot's latest status (and when it came) and sends requests."""
 
-    def __init__(self, url: str):
+    def __init__(self, url: str, session: str | None = None):
+        """``session``: a persistent session of that client id, so a broker restart (with persistence) loses
+        nothing sent while this watcher was reconnecting."""
         self.cond = threading.Condition()
         self.statuses: dict[str, tuple[dict, float]] = {}
         self.results: dict[str, tuple[dict, float]] = {}
@@ -164,10 +171,19 @@ class Watcher:
         self.detections: dict[str, list[tuple[dict, float]]] = {}
         self.echoes: dict[str, float] = {}
         broker = parse_broker(url)
-        self.client = fleet.make_client(broker, f"watcher-{secrets.token_hex(4)}")
+        self.client = fleet.make_client(broker, session or f"watcher-{secrets.token_hex(4)}",
+                                        clean_session=session is None)
         self.client.on_message = self._on_message
         topics = [(fleet.topic("+", k), 1) for k in (fleet.STATUS, fleet.RESULT, fleet.EVENTS, fleet.DETECTIONS)]
-        self.client.on_connect = lambda c, *a: c.subscribe(topics + [("bench/echo", 1)])  # again on each reconnect
+        topics = topics + [("bench/echo", 1)]
+
+        def on_connect(client, userdata, flags, reason_code, properties) -> None:
+            # Again on each reconnect, unless the broker kept our session: subscribing again would replay the
+            # retained (old) statuses as if they were new.
+            if session is None or not flags.session_present:
+                client.subscribe(topics)
+
+        self.client.on_connect = on_connect
         self.client.reconnect_delay_set(0.2, 1.0)
         self.client.connect_async(broker.host, broker.port, keepalive=10)
         self.client.loop_start()
