@@ -21,6 +21,7 @@ import pytest
 
 from rovi.cli import main
 from rovi.control.fleet_bench import KEEPALIVE_S, Mosquitto, RobotProcess, Watcher, robot_config
+from tests import cpu
 
 pytestmark = [pytest.mark.timeout(240),
               pytest.mark.skipif(not Path("/usr/sbin/mosquitto").exists(), reason="mosquitto not installed")]
@@ -53,28 +54,28 @@ def broker(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def fleet(broker, tmp_path_factory):
-    folder = tmp_path_factory.mktemp("robots")
-    watcher = Watcher(broker.url, session=f"fleet-test-{os.getpid()}")
-    robots = [RobotProcess(folder, f"robot-{i}", robot_config(f"robot-{i}", broker.url, fps=FPS,
-                                                              commands=f"robot-{i}" != REFUSER,
-                                                              detections_hz=DETECTIONS_HZ if f"robot-{i}" == WATCHED
-                                                              else None))
-              for i in range(ROBOTS)]  # all started before any is waited for: they boot concurrently
-    try:
-        t0 = time.monotonic()
-        up = watcher.wait(lambda: all(watcher.online(r.id) for r in robots), 90)
-        FIGURES["ten_robots_online_s"] = round(time.monotonic() - t0, 2)
-        assert up, "not all robots came online: " + "; ".join(
-            f"{r.id}: {r.log()[-400:]}" for r in robots if not watcher.online(r.id))
-        yield watcher, {r.id: r for r in robots}
-    finally:
-        for r in robots:
-            r.signal(signal.SIGTERM)  # all at once, then each waited for (killed after 10 s)
-        codes = {r.id: r.stop() for r in robots}
-        watcher.close()
-        (ROOT / "build").mkdir(exist_ok=True)
-        (ROOT / "build/fleet-test.json").write_text(json.dumps(FIGURES, indent=2) + "\n")
-    assert all(c in (0, -signal.SIGKILL) for c in codes.values()), codes
+    with cpu.heavy():  # ten daemons load both cores: not beside a world scenario (tests/cpu.py)
+        folder = tmp_path_factory.mktemp("robots")
+        watcher = Watcher(broker.url, session=f"fleet-test-{os.getpid()}")
+        robots = [RobotProcess(folder, f"robot-{i}",
+                               robot_config(f"robot-{i}", broker.url, fps=FPS, commands=f"robot-{i}" != REFUSER,
+                                            detections_hz=DETECTIONS_HZ if f"robot-{i}" == WATCHED else None))
+                  for i in range(ROBOTS)]  # all started before any is waited for: they boot concurrently
+        try:
+            t0 = time.monotonic()
+            up = watcher.wait(lambda: all(watcher.online(r.id) for r in robots), 90)
+            FIGURES["ten_robots_online_s"] = round(time.monotonic() - t0, 2)
+            assert up, "not all robots came online: " + "; ".join(
+                f"{r.id}: {r.log()[-400:]}" for r in robots if not watcher.online(r.id))
+            yield watcher, {r.id: r for r in robots}
+        finally:
+            for r in robots:
+                r.signal(signal.SIGTERM)  # all at once, then each waited for (killed after 10 s)
+            codes = {r.id: r.stop() for r in robots}
+            watcher.close()
+            (ROOT / "build").mkdir(exist_ok=True)
+            (ROOT / "build/fleet-test.json").write_text(json.dumps(FIGURES, indent=2) + "\n")
+        assert all(c in (0, -signal.SIGKILL) for c in codes.values()), codes
 
 
 def fresh(watcher, ids, since: float, timeout: float, online: bool = False) -> bool:

@@ -12,6 +12,7 @@ import pytest
 from rovi.link import simavr
 from rovi.world.runner import run_scenario
 from rovi.world.scenario import load_scenario, scenario_dirs
+from tests import cpu
 
 SIMAVR_MISSING = simavr.unavailable_reason()
 
@@ -32,7 +33,8 @@ def shipped():
 @pytest.mark.parametrize("path,backend", shipped())
 def test_scenario_passes(path, backend, tmp_path):
     scenario = load_scenario(path)
-    result = run_scenario(scenario, backend, plot=str(tmp_path / "run.png"))
+    with cpu.heavy():  # not beside a test that loads both cores itself (the fleet's ten daemons)
+        result = run_scenario(scenario, backend, plot=str(tmp_path / "run.png"))
     failed = [c for c in result.criteria if not c["ok"]]
     assert result.error is None, result.error
     assert not failed, f"{scenario.name} on {backend}: {failed}; figures {result.figures}"
