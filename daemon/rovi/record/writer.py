@@ -20,6 +20,7 @@ import cv2
 
 from rovi.config.schema import RecordConfig
 from rovi.link import messages as m
+from rovi.link.window import seq_before
 from rovi.record import channels as ch
 from rovi.service.logs import event
 
@@ -27,7 +28,7 @@ log = logging.getLogger("rovi.record")
 
 CHUNK_BYTES = 1024 * 1024  # a chunk is also cut at this size (uncompressed)
 IMAGES_IN_FLIGHT = 8  # frames referenced by the queue at most: bounds the memory a slow disk can pin
-_FINAL = {m.Result.OUT_OF_ORDER, m.Result.DUPLICATE}  # ACK results that say nothing final
+_NOT_FINAL = {m.Result.OUT_OF_ORDER, m.Result.DUPLICATE}  # ACK results that say nothing final
 _STOP = ("stop",)
 
 
@@ -41,11 +42,6 @@ class RecordStats:
     deleted: list[str] = field(default_factory=list)  # removed by keep_files / keep_mb
     bytes: int = 0  # of the files written, as they were closed (or at the error)
     error: str = ""
-
-    def to_json(self) -> dict:
-        return {"messages": self.messages, "images": self.images, "dropped": self.dropped,
-                "images_skipped": self.images_skipped, "files": list(self.files), "deleted": list(self.deleted),
-                "bytes": self.bytes, "error": self.error}
 
 
 class _File:
@@ -264,7 +260,7 @@ class Recorder:
 
     def _on_rx(self, t: float, msg, frame_seq: int) -> None:
         if isinstance(msg, m.Ack):
-            name = self._pending.pop(msg.cmd_seq, None) if msg.result not in _FINAL else None
+            name = self._pending.pop(msg.cmd_seq, None) if msg.result not in _NOT_FINAL else None
             if name is not None:
                 self._write(ch.LINK_ACK, t, ch.link_ack(t, msg.cmd_seq, name, msg.result))
         elif isinstance(msg, m.Identify):  # a (re)handshake: what was in flight is gone
@@ -274,7 +270,7 @@ class Recorder:
         elif not isinstance(msg, m.Pong):
             self._write(ch.LINK_RX, t, ch.telemetry(t, msg))
         # The frame's seq is the cumulative ack: every command before it is done (OK unless an ACK said not).
-        for seq in [s for s in self._pending if 1 <= (frame_seq - s) % 256 <= 128]:
+        for seq in [s for s in self._pending if seq_before(s, frame_seq)]:
             self._write(ch.LINK_ACK, t, ch.link_ack(t, seq, self._pending.pop(seq), m.Result.OK))
 
     def _on_link(self, t: float, name: str, detail: str) -> None:
