@@ -36,24 +36,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=_run)
 
 
-def use_record(config, path: str | None) -> None:
-    """``--record FILE``: record on, to FILE (split files FILE-0001.mcap... when record.split_* says so).
-    A missing folder is a usage error (exit 2) before anything opens."""
-    if path is None:
-        return
-    from pathlib import Path
-
-    from rovi.errors import ConfigError
-
-    target = Path(path).expanduser().resolve()
-    if not target.parent.is_dir():
-        raise ConfigError([f"--record: folder not found: {target.parent}"])
-    if target.is_dir():
-        raise ConfigError([f"--record: {target} is a folder; give a file name"])
-    config.record.enabled = True
-    config.record.path = str(target)
-
-
 def enable_print(config, stream) -> list:
     """Point every report behaviour at ``stream``, adding one (journal off: stdout only) if there is none."""
     from rovi.motion.behaviour import Env
@@ -101,7 +83,10 @@ def _run(args: argparse.Namespace) -> int:
 
     path = str(data_path("examples", "demo.yaml")) if args.demo else (args.config or DEFAULT_PATH)
     config = load_config(path)
-    use_record(config, args.record)
+    if args.record is not None:
+        from rovi.record import record_to
+
+        record_to(config, args.record)
     duration = args.duration if args.duration is not None else (DEMO_SECONDS if args.demo else None)
     logs.setup(config.logging.level, "stderr" if args.demo else config.logging.target)
     daemon = Daemon(config)

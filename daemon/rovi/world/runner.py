@@ -92,9 +92,9 @@ def run_scenario(scenario: Scenario, backend: str = "emulator", seed: int | None
 
     config = scenario_config(scenario, backend, seed, log_path)
     if record is not None:
-        from rovi.cli.run import use_record
+        from rovi.record import record_to
 
-        use_record(config, record)
+        record_to(config, record)
     source = WorldSource(config)
     timings: list[float] = []
     render = source.sim.frame
