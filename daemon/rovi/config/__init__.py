@@ -14,10 +14,8 @@ from typing import Any
 
 from rovi.config.fields import Context, build, is_invalid
 from rovi.config.loader import Source, load_file, parse_text
-from rovi.config.schema import (CameraConfig, ControlConfig, LinkConfig, LoggingConfig, PidConfig, PipelineConfig,
-                                RobotConfig, SonarConfig, StatsConfig, WebConfig)
-from rovi.config.schema import FleetConfig
-from rovi.config.schema import RecordConfig
+from rovi.config.schema import (CameraConfig, ControlConfig, FleetConfig, LinkConfig, LoggingConfig, PidConfig,
+                                PipelineConfig, RecordConfig, RobotConfig, SonarConfig, StatsConfig, WebConfig)
 from rovi.errors import ConfigError
 
 DEFAULT_PATH = "/etc/rovi/rovi.yaml"
