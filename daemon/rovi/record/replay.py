@@ -39,6 +39,7 @@ from rovi.motion.kinematics import make_kinematics
 from rovi.motion.odometry import Goal
 from rovi.record import channels
 from rovi.record.reader import Recording, TickRecord
+from rovi.service.pipeline import vision_fresh
 from rovi.vision.base import Detection
 from rovi.vision.pool import DetectorPool
 
@@ -188,8 +189,7 @@ class Replayer:
         if detections is not None:
             self._latest = tuple(detections)
         t, frame_t, camera_ok = body["t"], body["frame_t"], body["camera_ok"]
-        fresh = bool(camera_ok and self._latest is not None and frame_t is not None
-                     and t - frame_t <= self.config.pipeline.stale_s)
+        fresh = self._latest is not None and vision_fresh(camera_ok, frame_t, t, self.config.pipeline.stale_s)
         perception = dataclasses.replace(channels.tick_perception(body, list(self._latest or ())), vision_ok=fresh,
                                          detections=self._latest if fresh else ())
         if camera_ok != self._camera_ok:

@@ -31,6 +31,12 @@ log = logging.getLogger("rovi.pipeline")
 SENSOR_MAX_AGE_S = 0.5  # sonar/encoder readings older than this are not trusted
 
 
+def vision_fresh(camera_ok: bool, frame_t: float | None, now: float, stale_s: float) -> bool:
+    """Whether behaviours see the latest frame's detections: the camera is up and that frame is at most
+    ``stale_s`` old (the pipeline's rule; replay applies the same one to recorded ticks)."""
+    return camera_ok and frame_t is not None and now - frame_t <= stale_s
+
+
 @dataclass(frozen=True, slots=True)
 class FrameResult:
     """One frame's merged detections, stamped with the frame's capture time."""
@@ -131,7 +137,7 @@ class Pipeline(threading.Thread):
 
     def _perceive(self, now: float, camera_ok: bool) -> Perception:
         latest = self.latest
-        fresh = camera_ok and latest is not None and now - latest.t <= self.cfg.stale_s
+        fresh = vision_fresh(camera_ok, latest.t if latest else None, now, self.cfg.stale_s)
         robot = self.actuator.robot
         sonar = self._sonar_view(robot, now)
         pose = None
