@@ -74,25 +74,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _settings(args: argparse.Namespace) -> tuple[Broker, FleetConfig]:
     cfg = FleetConfig()
     if args.config is not None:
-        cfg = _fleet_section(args.config)
+        from rovi.config import load_typed
+
+        cfg = load_typed(args.config, FleetConfig, "fleet", section="fleet")  # only that section is built
     return (args.broker or parse_broker(cfg.broker)), cfg
-
-
-def _fleet_section(path: str) -> FleetConfig:
-    """Only the fleet: section of a config (the rest, detectors and all, is not built)."""
-    from pathlib import Path
-
-    from rovi.config.fields import Context, build, is_invalid
-    from rovi.config.loader import load_file
-    from rovi.errors import ConfigError
-
-    src = load_file(path)
-    ctx = Context(src.locate, Path(src.name).resolve().parent)
-    data = src.data if isinstance(src.data, dict) else {}
-    cfg = build(FleetConfig, data.get("fleet"), ("fleet",), ctx)
-    if ctx.problems or is_invalid(cfg):
-        raise ConfigError(ctx.problems or [f"{path}:1: fleet: invalid"])
-    return cfg
 
 
 class _Session:

@@ -123,19 +123,23 @@ def _line_of(problem: str) -> int:
     return int(match.group(1)) if match else 0
 
 
-def load_typed(path: str | os.PathLike, cls: type, what: str, reserved: tuple[str, ...] = ()) -> Any:
+def load_typed(path: str | os.PathLike, cls: type, what: str, reserved: tuple[str, ...] = (),
+               section: str | None = None) -> Any:
     """A YAML file as one typed dataclass ``cls`` (a world file, a scenario); ConfigError lists every problem.
 
-    ``reserved``: fields the loader sets itself, refused in the file.
+    ``reserved``: fields the loader sets itself, refused in the file. ``section``: only that top-level key
+    of the file is built (``rovi fleet -c`` reads a config's fleet: section and nothing else).
     """
     src = load_file(path)
     ctx = Context(src.locate, Path(src.name).resolve().parent)
     ctx.problems.extend(src.problems)
     data = src.data if src.data is not None else {}
+    if section is not None:
+        data = data.get(section) if isinstance(data, dict) else None
     for key in reserved:
         if isinstance(data, dict) and key in data:
             ctx.problem((key,), "reserved key")
-    value = build(cls, data, (), ctx)
+    value = build(cls, data, (section,) if section is not None else (), ctx)
     if ctx.problems or is_invalid(value):
         raise ConfigError(ctx.problems or [f"{src.name}:1: {what}: invalid"])
     return value
