@@ -42,6 +42,23 @@ def number(kind: type = float, lo: float | None = None, hi: float | None = None,
     return parse
 
 
+# A duration on the command line: (0, 3600] seconds (rovi ctl, rovi fleet, rovi world).
+SECONDS = number(float, 0, 3600, lo_open=True)
+
+
+def assignment(text: str) -> tuple[str, object]:
+    """An argparse type: ``KEY=VALUE`` with a YAML value (``0.3``, ``true``, ``red``; empty: "")."""
+    import yaml
+
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        return key, yaml.safe_load(value) if value else ""
+    except yaml.YAMLError:
+        raise argparse.ArgumentTypeError(f"{key}: {value!r} is not a YAML value") from None
+
+
 def check_link_path(path: str) -> None:
     """Refuse a ``--link`` target that is not absent or a symlink to a pty (a stale one of ours).
 

@@ -16,9 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-import yaml
-
-from rovi.cli.common import number
+from rovi.cli.common import SECONDS, assignment, number
 
 DEFAULT_SOCKET = "/run/rovi/control.sock"
 
@@ -40,18 +38,7 @@ def _triple(text: str) -> list[int]:
     return [int(p) for p in parts]
 
 
-def _assignment(text: str) -> tuple[str, object]:
-    key, sep, value = text.partition("=")
-    if not sep or not key:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    try:
-        return key, yaml.safe_load(value) if value else ""
-    except yaml.YAMLError:
-        raise argparse.ArgumentTypeError(f"{key}: {value!r} is not a YAML value") from None
-
-
 # NaN, infinity and negatives are refused where they are parsed (docs/cli.md).
-SECONDS = number(float, 0, 3600, lo_open=True)
 PIXEL = number(int, 0)
 
 
@@ -80,7 +67,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "ssh session): then the behaviour stops within SECONDS")
     p = cmd("set", "set a behaviour's parameters (checked like the config)", "set")
     p.add_argument("name")
-    p.add_argument("params", nargs="+", type=_assignment, metavar="KEY=VALUE", help="values are YAML: 0.3, true, red")
+    p.add_argument("params", nargs="+", type=assignment, metavar="KEY=VALUE", help="values are YAML: 0.3, true, red")
     p = cmd("target", "the colour the colour-following behaviours follow", "target")
     p.add_argument("color")
     p = cmd("run", "running on: behaviours drive the motors", "run")

@@ -16,12 +16,9 @@ import sys
 import threading
 import time
 
-from rovi.cli.common import number
-from rovi.cli.ctl import _assignment  # KEY=VALUE with a YAML value, as rovi ctl set takes them
+from rovi.cli.common import SECONDS, assignment
 from rovi.config.schema import Broker, FleetConfig, parse_broker, valid_fleet_id
 from rovi.errors import RoviError
-
-SECONDS = number(float, 0, 3600, lo_open=True)
 
 
 def _broker(text: str) -> Broker:
@@ -65,7 +62,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     send.add_argument("id", type=_robot_id, help="the robot (its fleet.id)")
     send.add_argument("op", help="a control-core operation (status, run, estop, resume, enable, disable, set, "
                                  "target, ...)")
-    send.add_argument("args", nargs="*", metavar="KEY=VALUE", type=_assignment, help="its arguments")
+    send.add_argument("args", nargs="*", metavar="KEY=VALUE", type=assignment, help="its arguments")
     send.add_argument("--timeout", type=SECONDS, default=5.0, help="seconds to wait for the answer (default 5)")
     send.add_argument("--client", default="fleet-cli", help="your name in the robot's log (default fleet-cli)")
     send.set_defaults(func=_send)

@@ -6,9 +6,8 @@ import argparse
 import json
 import sys
 
-from rovi.cli.common import number
+from rovi.cli.common import SECONDS, number
 
-SECONDS = number(float, 0, 3600, lo_open=True)  # world seconds: (0, 3600]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
