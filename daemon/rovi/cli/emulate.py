@@ -10,6 +10,7 @@ import sys
 import threading
 
 from rovi.cli.common import check_link_path, number
+from rovi.service.stopping import StopRequest
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -44,9 +45,8 @@ def run(args: argparse.Namespace) -> int:
     kwargs = {} if args.schema_hash is None else {"schema_hash": args.schema_hash}
     emu = Emulator(faults=faults, sonar=not args.no_sonar, seed=args.seed, link_path=args.link, **kwargs)
     pty = emu.start()
-    done = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: done.set())
+    done = StopRequest()
+    done.on_signals(signal.SIGTERM, signal.SIGINT)
     if args.json:
         print(json.dumps({"pty": pty, "pid": os.getpid(), "backend": "emulator", "link": args.link}), flush=True)
     else:
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _control_loop(emu, done: threading.Event) -> None:
+def _control_loop(emu, done: StopRequest) -> None:
     for line in sys.stdin:
         line = line.strip()
         if not line:

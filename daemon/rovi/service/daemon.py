@@ -28,6 +28,7 @@ from rovi.service.logs import event
 from rovi.service.notify import Notifier
 from rovi.service.pipeline import Pipeline
 from rovi.service.stats import PipelineStats, Summary, motion_summary
+from rovi.service.stopping import StopRequest
 from rovi.service.watch import ProgressWatch
 from rovi.sonar.watch import SonarWatch
 from rovi.vision.pool import DetectorPool
@@ -60,13 +61,12 @@ class Daemon:
         self.pipeline: Pipeline | None = None
         self.pool: DetectorPool | None = None
         self.control = None  # rovi.control.Control: the control core and its front ends
-        self._stop = threading.Event()
+        self._stop = StopRequest()
         self._lock = threading.Lock()
         self.camera_state = "starting"
         self.link_state = "down"
         self.i2c_sonar = None  # rovi.sonar.i2c.I2cSonar when sonar.source is i2c
         self.recorder = None  # rovi.record.writer.Recorder when record.enabled
-        self.exit_reason = ""
 
     # ------------------------------------------------------------------ start
 
@@ -163,16 +163,15 @@ class Daemon:
 
     # ------------------------------------------------------------------ run
 
+    @property
+    def exit_reason(self) -> str:
+        return self._stop.reason or ""
+
     def request_stop(self, reason: str = "requested") -> None:
-        self.exit_reason = self.exit_reason or reason
-        self._stop.set()
+        self._stop.set(reason)
 
     def install_signal_handlers(self) -> None:
-        def handler(signum, frame):
-            self.request_stop(signal.Signals(signum).name)
-
-        signal.signal(signal.SIGTERM, handler)
-        signal.signal(signal.SIGINT, handler)
+        self._stop.on_signals(signal.SIGTERM, signal.SIGINT)
 
     def status_text(self, summary: Summary | None = None) -> str:
         s = summary or self.stats.summary(self.slot.dropped, reset_rate=False)
