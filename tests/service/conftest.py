@@ -33,7 +33,8 @@ class DaemonProcess:
     def __init__(self, config_path, env=None):
         self.proc = subprocess.Popen([sys.executable, "-m", "rovi", "run", "-c", str(config_path)],
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1,
-                                     env={**os.environ, **(env or {})}, start_new_session=True)
+                                     env={**os.environ, "PYTHONFAULTHANDLER": "1", **(env or {})},
+                                     start_new_session=True)
         self.lines: list[str] = []
         self._cond = threading.Condition()
         threading.Thread(target=self._read, daemon=True).start()
@@ -62,14 +63,26 @@ class DaemonProcess:
         with self._cond:
             return "\n".join(self.lines)
 
-    def terminate(self, timeout: float = 10.0) -> int:
-        if self.proc.poll() is None:
-            os.kill(self.proc.pid, signal.SIGTERM)
+    def wait_exit(self, timeout: float) -> int:
+        """The exit code; a daemon still running after ``timeout`` fails the test with the stacks of
+        all its threads (faulthandler dumps them on SIGABRT) in the message."""
         try:
             return self.proc.wait(timeout)
         except subprocess.TimeoutExpired:
+            pass
+        os.kill(self.proc.pid, signal.SIGABRT)
+        try:
+            self.proc.wait(5)
+        except subprocess.TimeoutExpired:
             os.killpg(self.proc.pid, signal.SIGKILL)
-            return self.proc.wait(5)
+            self.proc.wait(5)
+        time.sleep(0.2)  # the reader thread takes the last lines
+        pytest.fail(f"the daemon did not exit within {timeout:g} s; its log and stacks:\n{self.log()}")
+
+    def terminate(self, timeout: float = 10.0) -> int:
+        if self.proc.poll() is None:
+            os.kill(self.proc.pid, signal.SIGTERM)
+        return self.wait_exit(timeout)
 
 
 @pytest.fixture

@@ -109,7 +109,7 @@ def test_link_loss_reconnects_and_handshakes_again(tmp_path, backend, daemon_pro
 def test_sigterm_sends_stop_acked_before_exit(tmp_path, backend, daemon_process):
     daemon = tracking_a_ball_on_the_left(tmp_path, backend, daemon_process)
     os.kill(daemon.proc.pid, signal.SIGTERM)
-    assert daemon.proc.wait(15) == 0, daemon.log()
+    assert daemon.wait_exit(15) == 0, daemon.log()
     assert "STOP acked" in daemon.events("stopped")[0]
     assert stopped(backend)
     log = command_log(backend)
