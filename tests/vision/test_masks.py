@@ -156,3 +156,32 @@ def test_colour_regions_see_the_thinnest_strip_along_every_edge(shape):
             assert whole.any(), (open_size, edge)
             region = masks.colour_regions(classifier, image, open_size)[0]
             assert np.array_equal(_rebuilt(whole.shape, region) > 0, whole > 0), (open_size, edge)
+
+
+@pytest.mark.parametrize("shape, size", [
+    ((480, 640), (320, 240)),  # the default, halved
+    ((720, 1280), (320, 240)),  # a quarter: 320x180
+    ((300, 900), (300, 100)),  # thirds
+    ((481, 641), (320, 240)),  # no whole-number factor: OpenCV itself
+    ((480, 640), (640, 480)),  # no shrink at all
+    ((7, 9), (3, 2)),  # tiny
+])
+def test_shrink_equals_opencv_nearest_resize_then_blur(shape, size):
+    rng = np.random.default_rng(sum(shape))
+    image = rng.integers(0, 256, (*shape, 3), dtype=np.uint8)
+    pw, ph = masks.processing_size(image.shape, size)
+
+    def nearest(img):
+        return cv2.resize(np.ascontiguousarray(img), (pw, ph), interpolation=cv2.INTER_NEAREST)
+
+    assert np.array_equal(masks.shrink(image, size).image, nearest(image))
+    assert np.array_equal(masks.shrink(image, size, blur=3).image, cv2.GaussianBlur(nearest(image), (3, 3), 3))
+    view = image[:, ::-1]  # a strided view: OpenCV's own route
+    assert np.array_equal(masks.shrink(view, size).image, nearest(view))
+
+
+def test_the_default_shrink_takes_the_word_copy():
+    """640x480 to 320x240 is what the colour detectors do by default: it must not quietly fall back
+    to OpenCV's per-pixel copy (the once-per-size check against OpenCV would allow that)."""
+    assert masks._words_resize(480, 640, 240, 320)
+    assert not masks._words_resize(481, 641, 240, 320)

@@ -182,10 +182,41 @@ def shrink(bgr: np.ndarray, size: tuple[int, int] | list[int] | None, blur: int 
     """Nearest-neighbour resize (as the seeds do) then an optional Gaussian blur."""
     h, w = bgr.shape[:2]
     pw, ph = processing_size(bgr.shape, size)
-    small = bgr if (pw, ph) == (w, h) else cv2.resize(bgr, (pw, ph), interpolation=cv2.INTER_NEAREST)
+    if (pw, ph) == (w, h):
+        small = bgr
+    elif bgr.ndim == 3 and bgr.shape[2] == 3 and bgr.dtype == np.uint8 and bgr.flags.c_contiguous \
+            and _words_resize(h, w, ph, pw):
+        small = _resize_by_words(bgr, ph, pw)
+    else:
+        small = cv2.resize(bgr, (pw, ph), interpolation=cv2.INTER_NEAREST)
     if blur and blur > 1:
         small = cv2.GaussianBlur(small, (blur, blur), sigma)
     return Shrunk(small, w / pw, h / ph)
+
+
+def _resize_by_words(bgr: np.ndarray, ph: int, pw: int) -> np.ndarray:
+    """``cv2.resize(bgr, (pw, ph), INTER_NEAREST)`` for a whole-number shrink of at least 2 across:
+    every kept pixel is read as one 4-byte word (its B, G, R and the next pixel's B), numpy copies
+    the words and cvtColor drops the fourth byte. OpenCV copies 3-byte pixels one at a time, which
+    took a fifth of the colour detector's time; this takes about half as long. The word of the
+    last kept pixel of a row ends inside the row, since a pixel right of it is skipped."""
+    h, w = bgr.shape[:2]
+    kx, ky = w // pw, h // ph
+    words = np.ndarray((ph, pw), "<u4", bgr, 0, (ky * w * 3, kx * 3))
+    return cv2.cvtColor(np.ascontiguousarray(words).view(np.uint8).reshape(ph, pw, 4), cv2.COLOR_BGRA2BGR)
+
+
+@functools.lru_cache(maxsize=16)
+def _words_resize(h: int, w: int, ph: int, pw: int) -> bool:
+    """Whether ``_resize_by_words`` gives OpenCV's result for this shrink, checked once per size on
+    an image that names each pixel's column (B, G) and row (R, modulo 256): OpenCV's rounding of
+    the scale decides which pixel is kept."""
+    if w % pw or h % ph or w // pw < 2:
+        return False
+    ys, xs = np.mgrid[0:h, 0:w]
+    probe = np.dstack([xs & 0xFF, xs >> 8, ys & 0xFF]).astype(np.uint8)
+    expected = cv2.resize(probe, (pw, ph), interpolation=cv2.INTER_NEAREST)
+    return bool(np.array_equal(_resize_by_words(probe, ph, pw), expected))
 
 
 @functools.lru_cache(maxsize=16)
