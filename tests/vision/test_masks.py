@@ -182,6 +182,6 @@ def test_shrink_equals_opencv_nearest_resize_then_blur(shape, size):
 
 def test_the_default_shrink_takes_the_word_copy():
     """640x480 to 320x240 is what the colour detectors do by default: it must not quietly fall back
-    to OpenCV's per-pixel copy (the once-per-size check against OpenCV would allow that)."""
+    to OpenCV's per-pixel copy (the once-per-size check of OpenCV's rounding would allow that)."""
     assert masks._words_resize(480, 640, 240, 320)
     assert not masks._words_resize(481, 641, 240, 320)

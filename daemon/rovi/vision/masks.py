@@ -198,7 +198,7 @@ def _resize_by_words(bgr: np.ndarray, ph: int, pw: int) -> np.ndarray:
     """``cv2.resize(bgr, (pw, ph), INTER_NEAREST)`` for a whole-number shrink of at least 2 across:
     every kept pixel is read as one 4-byte word (its B, G, R and the next pixel's B), numpy copies
     the words and cvtColor drops the fourth byte. OpenCV copies 3-byte pixels one at a time, which
-    took a fifth of the colour detector's time; this takes about half as long. The word of the
+    took a fifth of the colour detector's time; this takes about two thirds as long. The word of the
     last kept pixel of a row ends inside the row, since a pixel right of it is skipped."""
     h, w = bgr.shape[:2]
     kx, ky = w // pw, h // ph
@@ -208,15 +208,22 @@ def _resize_by_words(bgr: np.ndarray, ph: int, pw: int) -> np.ndarray:
 
 @functools.lru_cache(maxsize=16)
 def _words_resize(h: int, w: int, ph: int, pw: int) -> bool:
-    """Whether ``_resize_by_words`` gives OpenCV's result for this shrink, checked once per size on
-    an image that names each pixel's column (B, G) and row (R, modulo 256): OpenCV's rounding of
-    the scale decides which pixel is kept."""
+    """Whether OpenCV's nearest resize to this size keeps every k-th pixel from the first, as
+    ``_resize_by_words`` does (its rounding of the scale decides). Checked once per size, along
+    each axis on its own, with a line of pixels that name their position."""
     if w % pw or h % ph or w // pw < 2:
         return False
-    ys, xs = np.mgrid[0:h, 0:w]
-    probe = np.dstack([xs & 0xFF, xs >> 8, ys & 0xFF]).astype(np.uint8)
-    expected = cv2.resize(probe, (pw, ph), interpolation=cv2.INTER_NEAREST)
-    return bool(np.array_equal(_resize_by_words(probe, ph, pw), expected))
+
+    def keeps_every(n: int, kept: int, across: bool) -> bool:
+        at = np.arange(n)
+        line = np.dstack([at & 0xFF, at >> 8, at >> 16]).astype(np.uint8)  # 1 x n pixels
+        if not across:
+            line = line.transpose(1, 0, 2).copy()  # n x 1
+        size = (kept, 1) if across else (1, kept)
+        expected = line[:, ::n // kept] if across else line[::n // kept]
+        return bool(np.array_equal(cv2.resize(line, size, interpolation=cv2.INTER_NEAREST), expected))
+
+    return keeps_every(w, pw, True) and keeps_every(h, ph, False)
 
 
 @functools.lru_cache(maxsize=16)
