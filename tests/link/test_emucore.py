@@ -173,3 +173,23 @@ def test_stop_out_of_sequence_is_acked_even_when_telemetry_goes_out_with_it():
     assert [(f.msg.cmd_seq, f.msg.result) for f in frames if isinstance(f.msg, m.Ack)] == [(h.seq + 100, m.Result.OK)]
     frames = h.send(m.Stop(latch=0))  # in sequence: covered by the ENCODERS frame's seq instead
     assert not [f for f in frames if isinstance(f.msg, m.Ack)] and frames[-1].seq == h.seq
+
+
+def test_emulator_state_gives_the_servo_pulse_at_its_own_time_when_the_loop_lags():
+    """A loaded machine can stall the emulator's loop while its state is still read: the pulse must
+    be the one at the reported t_ms, not the last stepped one (a world scenario once counted a
+    servo stalled mid-move at 1338 us as a settled pulse)."""
+    from rovi.link.emucore import Servo
+    from rovi.link.emulator import Emulator
+
+    now = [100.0]
+    emu = Emulator(clock=lambda: now[0])  # not started: no loop steps the core
+    emu.core.servos[0] = Servo(1000, 1000, 2000, 100.0, 0.6)
+    now[0] += 0.3
+    assert emu.state()["servos"][0] == 1500
+    now[0] += 1.0
+    assert emu.state()["servos"][0] == 2000
+    emu.core.servos[1] = Servo(1200, 1200, 1800, now[0], 0.6)
+    emu.core._hang_until = now[0] + 5  # a hung loop moves nothing: the servo holds
+    now[0] += 0.3
+    assert emu.state()["servos"][1] == 1200

@@ -52,6 +52,14 @@ class Servo:
     duration_s: float = 0.0
 
 
+def servo_pulse_at(s: Servo, now: float) -> int:
+    """The pulse of a servo moving linearly from start_us to target_us over duration_s."""
+    if not s.target_us or s.pulse_us == s.target_us:
+        return s.pulse_us
+    frac = 1.0 if s.duration_s <= 0 else min(1.0, (now - s.start_t) / s.duration_s)
+    return int(round(s.start_us + (s.target_us - s.start_us) * frac))
+
+
 @dataclass
 class FirmwareState:
     """link.cpp's LinkState: everything the session keeps between loop iterations."""
@@ -368,9 +376,15 @@ class FirmwareCore:
 
     def _step_servos(self, now: float) -> None:
         for s in self.servos:
-            if s.target_us and s.pulse_us != s.target_us:
-                frac = 1.0 if s.duration_s <= 0 else min(1.0, (now - s.start_t) / s.duration_s)
-                s.pulse_us = int(round(s.start_us + (s.target_us - s.start_us) * frac))
+            s.pulse_us = servo_pulse_at(s, now)
+
+    def servo_pulses(self, now: float) -> list[int]:
+        """Each servo's pulse at ``now``, however long ago the loop last stepped: a move is a function
+        of time, as the firmware's timer-driven pulses are of the MCU's clock. A hung MCU's loop
+        moves nothing, so its servos hold their last pulse."""
+        if self._hang_until:
+            return [s.pulse_us for s in self.servos]
+        return [servo_pulse_at(s, now) for s in self.servos]
 
     def _buzzer_next(self, now: float) -> None:
         b = self.buzzer

@@ -132,11 +132,14 @@ class Emulator:
         """Physical observables, same keys as the simavr harness's `state` command."""
         with self._lock:
             c = self.core
+            now = self._clock()
             return {
-                "t_ms": self.now_ms(),
+                "t_ms": c.now_ms(now),
                 "motors": [w.pwm for w in c.wheels],
                 "wheels": [{"count": int(w.position), "ticks_per_s": round(w.speed, 1)} for w in c.wheels],
-                "servos": [s.pulse_us for s in c.servos],
+                # at t_ms, not as of the loop's last step: a stalled emulator must not show a servo
+                # resting mid-move (a world scenario counted one as a settled pulse under load)
+                "servos": c.servo_pulses(now),
                 "buzzer": {"freq_hz": c.buzzer.freq_hz if c.buzzer.on else 0, "on": c.buzzer.on,
                            "beeps": c.buzzer.beeps},
                 "rgb": [list(x) for x in c.rgb],
