@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from mcap.reader import make_reader
 
 from rovi.capture import Frame
@@ -70,6 +71,36 @@ def test_splits_by_size_keeps_the_newest_files_each_with_its_summary(tmp_path):
             assert images > 0 and int(meta[ch.META_RECORD]["images"]) == images  # this file's own count
 
 
+@pytest.mark.parametrize("split", [{"split_mb": 0.02}, {"split_s": 0.2}], ids=["size", "time"])
+def test_a_split_that_comes_due_on_an_idle_writer_leaves_no_empty_file(tmp_path, split):
+    """One tick (a 50 kB JPEG) per file, then the writer idles until the split comes due (the flush that takes the
+    file past split_mb, or split_s gone by) and the recording stops right after it: the next file is opened for
+    the next message, not ahead of it, so no file without messages is left (`rovi replay` refuses one: no ticks)."""
+    cfg = RecordConfig(path=str(tmp_path / "run.mcap"), image_fps=1000.0, jpeg_quality=95, compression="none",
+                       flush_s=0.05, **split)
+    rec = Recorder(cfg, {ch.META_ROVI: {"version": "test"}}).start()
+    for step in range(2):
+        closed = rec.stats.bytes
+        feed(rec, 1, t0=100.0 + step)
+        deadline = time.monotonic() + 30.0  # the split is due 0.2 s after the tick; 30 s only bounds a hang
+        while rec.stats.bytes == closed and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert rec.stats.bytes > closed, "the split never came due"
+    stats = rec.close()
+    assert stats.error == "" and stats.images == 2
+    names = [p.rsplit("/", 1)[1] for p in stats.files]
+    for name in names:
+        with open(tmp_path / name, "rb") as f:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            ticks = [summary.statistics.channel_message_counts.get(c.id, 0) for c in summary.channels.values()
+                     if c.topic == ch.TICK]
+            assert ticks == [1], f"{name}: {summary.statistics.message_count} messages"
+            meta = {md.name: md.metadata for md in reader.iter_metadata()}
+            assert meta[ch.META_ROVI] == {"version": "test"} and meta[ch.META_RECORD]["images"] == "1"
+    assert names == ["run-0001.mcap", "run-0002.mcap"] == sorted(p.name for p in tmp_path.iterdir())
+
+
 def test_acks_pair_with_commands_explicit_cumulative_and_timeout(tmp_path):
     path = tmp_path / "link.mcap"
     rec = Recorder(RecordConfig(path=str(path)), {}).start()
@@ -89,8 +120,6 @@ def test_acks_pair_with_commands_explicit_cumulative_and_timeout(tmp_path):
 
 
 def test_record_section_and_flag_refuse_bad_values_before_anything_opens(tmp_path, capsys):
-    import pytest
-
     from rovi.cli import main
     from rovi.config import load_text
     from rovi.errors import ConfigError

@@ -4,7 +4,9 @@ The pipeline, the link's I/O thread and the log handler only put references on t
 (``put_nowait``: when it is full the item is dropped and counted, nobody waits); JSON and JPEG
 encoding, compression and disk writes happen on the recorder's thread. A write error (disk full,
 file size limit) stops the recording with one ``record_error`` event; the robot drives on.
-A chunk is written at least every ``flush_s``, so a crash loses at most that much.
+A chunk is written at least every ``flush_s``, so a crash loses at most that much. A split file is
+finished when its size or age comes due and the next one opened for the next message, not ahead of it: a
+recording that stops (or idles) right after a split leaves no file without messages behind.
 """
 
 from __future__ import annotations
@@ -221,15 +223,22 @@ class Recorder:
                 now = time.monotonic()
                 if now >= next_flush:
                     next_flush = now + self.cfg.flush_s
-                    self._file.flush()
-                    self._prune()  # the file grows: keep_mb may now want an older one gone
-                    self._rotate_if_due(now)
+                    if self._file is not None:  # None: split, and nothing to write since
+                        self._file.flush()
+                        self._prune()  # the file grows: keep_mb may now want an older one gone
+                        self._rotate_if_due(now)
             self._finish()
         except Exception as exc:  # disk full, EFBIG, a bad value: stop recording, never the robot
             self._fail(exc)
 
+    def _out(self) -> _File:
+        """The file to write to: after a split, the next one opens here, for the message that needs it."""
+        if self._file is None:
+            self._open_next()
+        return self._file
+
     def _write(self, topic: str, t: float, body: dict) -> None:
-        self._file.write(topic, self.wall_ns(t), ch.encode(body))
+        self._out().write(topic, self.wall_ns(t), ch.encode(body))
         self.stats.messages += 1
 
     def _on_tick(self, p, frame_seq, image, frame_t, detections, proposals, decision, stages, camera_ok,
@@ -241,7 +250,7 @@ class Recorder:
             ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.cfg.jpeg_quality])
             if ok:
                 stamp_ns = self.wall_ns(frame_t)
-                self._file.write(ch.IMAGE, self.wall_ns(p.t), ch.image_json(jpeg.tobytes(), stamp_ns))
+                self._out().write(ch.IMAGE, self.wall_ns(p.t), ch.image_json(jpeg.tobytes(), stamp_ns))
                 self._write(ch.DETECTIONS, p.t, ch.annotations(detections or (), stamp_ns))
                 self.stats.messages += 1
                 self.stats.images += 1
@@ -284,7 +293,7 @@ class Recorder:
 
     def _on_log(self, t: float, record: logging.LogRecord) -> None:
         ns = self.wall_ns(t)
-        self._file.write(ch.LOG, ns, ch.encode(ch.log(record, int(record.created * 1e9))))
+        self._out().write(ch.LOG, ns, ch.encode(ch.log(record, int(record.created * 1e9))))
         self.stats.messages += 1
 
     # ------------------------------------------------------------------ files
@@ -314,13 +323,12 @@ class Recorder:
 
     def _rotate_if_due(self, now: float) -> None:
         f = self._file
-        if not self.splits or f is None:
+        if not self.splits or f is None or not f.messages:  # a file with nothing in it is never due
             return
         if (self.cfg.split_mb > 0 and f.size >= self.cfg.split_mb * 1e6) or \
                 (self.cfg.split_s > 0 and now - f.opened >= self.cfg.split_s):
             self.stats.bytes += f.finish(self.stats)
-            self._file = None
-            self._open_next()
+            self._file = None  # the next opens with the next message (_out)
 
     def _finish(self) -> None:
         if self._file is not None:
