@@ -5,8 +5,9 @@ number skipped, then the gap filled), STOP latches, resets of the board, re-HELL
 long enough to trip the deadman — and both backends get the same frames at the same time over
 their ptys. What the host can observe must agree:
 
-* the result of every command (explicit ACK, or OK implied by a later frame's cumulative seq),
-  PONGs, boot/answer IDENTIFYs (shutdown reason) and ERROR codes;
+* the result of every frame sent, a retransmit's too (explicit ACK, or OK implied by a frame
+  whose cumulative seq moved past it during the step), PONGs, boot/answer IDENTIFYs (shutdown
+  reason) and ERROR codes;
 * the latest STATUS after each step: shutdown reason, flags, dropped, deadman_trips;
 * the latest ENCODERS after a held PWM: ticks/s within ``SPEED_TOL`` (same wheel model on both,
   sampled over 20 ms: one count is 50 ticks/s, plus the sample instants' jitter).
@@ -82,6 +83,11 @@ class Board:
         with self._lock:
             return self.frames[mark:]
 
+    def acked(self, mark: int) -> int | None:
+        """The board's cumulative seq at `mark`: the seq of the last frame before it."""
+        with self._lock:
+            return self.frames[mark - 1].seq if 0 < mark <= len(self.frames) else None
+
     def last_status(self):
         for f in reversed(self.since(0)):
             if isinstance(f.msg, m.Status):
@@ -123,16 +129,21 @@ class Summary:
         self.events.append(item)
 
 
-def answered(frames, sent_seqs: list[int], identify: bool) -> bool:
+def covers(cumulative: int | None, seq: int) -> bool:
+    """An MCU frame's seq (the board's `expected`) says every host seq before it is done."""
+    return cumulative is not None and 0 < ((cumulative - seq) & 0xFF) <= 128
+
+
+def answered(frames, sent_seqs: list[int], identify: bool, acked: int | None = None) -> bool:
     """Every command sent has its answer and a STATUS came after the last answer (or the IDENTIFY)."""
-    outcome = observe(frames, sent_seqs)
-    if any(item[0] == "ACK" and item[2] == "none" for item in outcome):
+    outcome = observe(frames, sent_seqs, acked=acked)
+    if any(item[0] == "ACK" and "none" in item[2] for item in outcome):
         return False
     last, covered = -1, -1
     for i, f in enumerate(frames):
         if isinstance(f.msg, (m.Ack, m.Pong, m.Identify)):
             last = i
-        elif sent_seqs and covered < 0 and 0 < ((f.seq - sent_seqs[-1]) & 0xFF) <= 128:
+        elif sent_seqs and covered < 0 and covers(f.seq, sent_seqs[-1]):
             covered = i  # the first frame whose cumulative seq acks the last command
     last = max(last, covered)
     if identify and not any(isinstance(f.msg, m.Identify) for f in frames):
@@ -140,18 +151,25 @@ def answered(frames, sent_seqs: list[int], identify: bool) -> bool:
     return any(isinstance(f.msg, m.Status) for f in frames[last + 1:])
 
 
-def observe(frames, sent_seqs: list[int], before=None) -> list:
+def observe(frames, sent_seqs: list[int], before=None, acked: int | None = None) -> list:
     """Observable outcome of one step: results for the commands sent, answers, errors, last STATUS.
+
+    ``sent_seqs`` lists every transmission, a seq sent twice twice: each needs its own answer.
+    ``acked`` is the board's cumulative seq before the step. A frame's cumulative seq implies OK
+    only for a seq it moved past during the step: a retransmit of a seq already acked before it
+    (a DUPLICATE) is always answered by an ACK of its own, and the frames that arrive before that
+    ACK still carry the old cumulative seq (CI: a dup read as OK from them, or took the late OK
+    ACK of the previous step's last frame as its own).
 
     The STATUS counters are compared as the change over the step (``before``: the last STATUS
     before it), so one difference is reported once, where it happened."""
-    explicit = {}
+    explicit: dict[int, list[str]] = collections.defaultdict(list)
     highest = None
     out = []
     for f in frames:
         msg = f.msg
         if isinstance(msg, m.Ack):
-            explicit.setdefault(msg.cmd_seq, msg.result)
+            explicit[msg.cmd_seq].append(m.Result(msg.result).name)
         elif isinstance(msg, m.Identify):
             out.append(("IDENTIFY", int(msg.shutdown_reason)))
         elif isinstance(msg, m.Pong):
@@ -159,14 +177,14 @@ def observe(frames, sent_seqs: list[int], before=None) -> list:
         elif isinstance(msg, m.Error):
             out.append(("ERROR", int(msg.code)))
         highest = f.seq
-    for seq in sent_seqs:
-        # An OK ack may ride on a telemetry frame's cumulative seq instead (link.cpp): the same outcome.
-        if seq in explicit:
-            out.append(("ACK", seq, m.Result(explicit[seq]).name))
-        elif highest is not None and 0 < ((highest - seq) & 0xFF) <= 128:
-            out.append(("ACK", seq, "OK"))
-        else:
-            out.append(("ACK", seq, "none"))
+    for seq, count in collections.Counter(sent_seqs).items():
+        results = explicit[seq][:count]
+        # The one transmission that advanced the seq may have its OK ride on a telemetry frame's
+        # cumulative seq instead (link.cpp): the same outcome. A refusal is always an ACK.
+        if len(results) < count and covers(highest, seq) and not covers(acked, seq):
+            results.append("OK")
+        results += ["none"] * (count - len(results))
+        out.append(("ACK", seq, "+".join(sorted(results))))
     status = [f.msg for f in frames if isinstance(f.msg, m.Status)]
     if status:
         s = status[-1]
@@ -245,12 +263,13 @@ class Runner:
     def answers(self, marks: list[int], sent: list[int], identify: bool = False) -> None:
         deadline = time.monotonic() + ANSWER_TIMEOUT_S
         while time.monotonic() < deadline:
-            if all(answered(b.since(mk), sent, identify) for b, mk in zip(self.boards, marks)):
+            if all(answered(b.since(mk), sent, identify, b.acked(mk)) for b, mk in zip(self.boards, marks)):
                 return
             time.sleep(0.005)
 
     def step(self, step) -> tuple[list[int], float]:
-        """Send one step to every board; returns the seqs sent and the board time to wait before answers."""
+        """Send one step to every board; returns the seq of every frame sent (a seq sent twice is
+        listed twice: both transmissions are answered) and the board time to wait before answers."""
         kind = step[0]
         if kind == "cmd":
             sent = []
@@ -268,7 +287,7 @@ class Runner:
             self.send_all(self.frame(a, self.seq))
             self.send_all(self.frame(b, self.seq + 1))
             self.seq += 2
-            return [(self.seq - 2) & 0xFF, (self.seq - 1) & 0xFF], 0.0
+            return [(self.seq - 1) & 0xFF, (self.seq - 2) & 0xFF, (self.seq - 1) & 0xFF], 0.0
         if kind == "no_session_cmd":
             self.send_all(self.frame(step[1], self.seq + 100))
             return [(self.seq + 100) & 0xFF], 0.0
@@ -429,10 +448,11 @@ def test_emulator_and_firmware_agree(boards):
                 runner.wait(wait)
             if step[0] != "reset":  # no telemetry before the next HELLO
                 runner.answers(marks, sent, identify=step[0] == "hello")
-            seen = {b.name: observe(b.since(mk), sent, before) for b, mk, before in zip(boards, marks, befores)}
+            seen = {b.name: observe(b.since(mk), sent, before, b.acked(mk))
+                    for b, mk, before in zip(boards, marks, befores)}
             for item in seen["simavr"]:
                 if item[0] == "ACK":
-                    results[item[2]] += 1
+                    results.update(item[2].split("+"))
             if step[0] == "reset":  # a STATUS sent just before the reset may be in flight: compare the boot only
                 seen = {n: [e for e in v if e[0] == "IDENTIFY"] for n, v in seen.items()}
             if seen["emulator"] != seen["simavr"]:
@@ -449,3 +469,34 @@ def test_emulator_and_firmware_agree(boards):
                f"{len(disagreements)} disagreements")
     print(summary)
     assert not disagreements, summary + "\n" + "\n".join(repr(d) for d in disagreements[:5])
+
+
+def mcu_frames(*items) -> list:
+    """(message, cumulative seq) pairs as a board's reader decodes them off the wire."""
+    decoder = FrameDecoder(accept="mcu")
+    return [f for msg, seq in items for f in decoder.feed(encode_frame(msg, seq))]
+
+
+def test_each_transmission_waits_for_its_own_answer():
+    """The answer streams behind a CI disagreement (after a reorder of seq 1/2, a dup of seq 2),
+    cut where the old rule stopped waiting: no board took part, the observation window did."""
+    def ack(seq: int, result: int) -> m.Ack:
+        return m.Ack(cmd_seq=seq, result=result)
+
+    ooo, ok, dup = m.Result.OUT_OF_ORDER, m.Result.OK, m.Result.DUPLICATE
+    # reorder: seq 2 (ahead), 1, 2 again. The third frame's OK is still to come.
+    early = mcu_frames((ack(2, ooo), 1), (ack(1, ok), 2), (m.Encoders(), 2), (m.Status(), 2))
+    assert not answered(early, [2, 1, 2], False, acked=1)
+    full = early + mcu_frames((ack(2, ok), 3), (m.Encoders(), 3), (m.Status(), 3))
+    assert answered(full, [2, 1, 2], False, acked=1)
+    assert ("ACK", 2, "OK+OUT_OF_ORDER") in observe(full, [2, 1, 2], acked=1)
+    implied = early + mcu_frames((m.Encoders(), 3), (m.Status(), 3))  # the OK rode on their cumulative seq
+    assert answered(implied, [2, 1, 2], False, acked=1)
+    assert observe(implied, [2, 1, 2], acked=1) == observe(full, [2, 1, 2], acked=1)
+    # dup of seq 2: telemetry sent before the board read it carries seq 3 already.
+    stale = mcu_frames((m.Encoders(), 3), (m.Status(), 3))
+    assert not answered(stale, [2], False, acked=3)
+    assert ("ACK", 2, "none") in observe(stale, [2], acked=3)
+    late = stale + mcu_frames((ack(2, dup), 3), (m.Encoders(), 3), (m.Status(), 3))
+    assert answered(late, [2], False, acked=3)
+    assert ("ACK", 2, "DUPLICATE") in observe(late, [2], acked=3)
