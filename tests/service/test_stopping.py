@@ -45,7 +45,7 @@ def test_a_sigterm_at_any_point_of_the_stop_wait_stops_the_daemon():
 
 def test_set_wakes_a_waiter_and_keeps_the_first_reason():
     stop = StopRequest()
-    assert stop.wait(0.01) is False and not stop.is_set()
+    assert stop.wait(0.01) is False and stop.reason is None
     stop.set("duration")
     stop.set("SIGTERM")
     assert stop.wait(5.0) is True and stop.reason == "duration"

@@ -99,9 +99,6 @@ class Emulator:
         if self.link_path and os.path.islink(self.link_path):
             os.unlink(self.link_path)
 
-    def now_ms(self) -> int:
-        return self.core.now_ms(self._clock())
-
     # ------------------------------------------------------------------ outside controls
 
     def simulate_reset(self, cause: int = m.ResetCause.EXTERNAL) -> None:

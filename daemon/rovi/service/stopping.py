@@ -33,9 +33,6 @@ class StopRequest:
         except OSError:  # the pipe is full: a wake-up is already pending
             pass
 
-    def is_set(self) -> bool:
-        return self.reason is not None
-
     def wait(self, timeout: float | None = None) -> bool:
         """True once set; otherwise sleeps up to ``timeout`` seconds (a set() ends the sleep)."""
         if self.reason is None:
