@@ -37,7 +37,8 @@ class DaemonProcess:
                                      start_new_session=True)
         self.lines: list[str] = []
         self._cond = threading.Condition()
-        threading.Thread(target=self._read, daemon=True).start()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
 
     def _read(self):
         for line in self.proc.stderr:
@@ -76,7 +77,7 @@ class DaemonProcess:
         except subprocess.TimeoutExpired:
             os.killpg(self.proc.pid, signal.SIGKILL)
             self.proc.wait(5)
-        time.sleep(0.2)  # the reader thread takes the last lines
+        self._reader.join(5)  # stderr's end: the stacks are in the log
         pytest.fail(f"the daemon did not exit within {timeout:g} s; its log and stacks:\n{self.log()}")
 
     def terminate(self, timeout: float = 10.0) -> int:
