@@ -94,24 +94,6 @@ def test_servo_sequence_and_rgb():
     assert value("rgb_error", recs, args={"expect": [0, 255, 0]}) == 255
 
 
-def test_a_servo_hold_hidden_by_a_late_physics_step_still_counts_but_a_short_one_does_not():
-    """At 100 Hz a servo reaches 1800 at 0.30 s and holds it to 0.46 s, but the physics steps stall from
-    0.30 to 0.41 s (seen in CI): the hold began in the gap, so it counts. A hold of 0.06 s sampled
-    on time, or one that only shows after a stall but is 0.06 s long all told, does not."""
-    def run(stall: tuple[float, float], hold_until: float) -> float:
-        recs, t = [], 0.0
-        while t < 0.8:
-            pulse = 1500 + round(300 * min(1.0, t / 0.3)) if t < hold_until else 1200
-            if not stall[0] < t < stall[1]:
-                recs.append(rec(round(t, 3), servos=[0, pulse] + [0] * 6))
-            t += 0.01
-        return value("servo_mismatches", recs, args={"servo": 1, "expect": [1800, 1200]})
-
-    assert run((0.295, 0.405), 0.46) == 0
-    assert run((0.0, 0.0), 0.36) == 1
-    assert run((0.295, 0.325), 0.36) == 1
-
-
 def test_target_range_follows_the_ball_along_its_path():
     world = WorldFile(balls=[Ball(name="b", position=[1.0, 0.0], path=[[10.0, 2.0, 0.0]])])
     recs = [rec(0.0), rec(10.0)]

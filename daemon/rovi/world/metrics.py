@@ -356,21 +356,14 @@ def servo_mismatches(run: Run, c: Criterion) -> float:
     within args.tolerance_us, default 20) and args.expect, e.g. [1800, 1200, 1500] (0 = exact)."""
     servo, hold = int(c.args.get("servo", 0)), float(c.args.get("hold_s", 0.1))
     tol = float(c.args.get("tolerance_us", 20))
-    recs = window(run, c)
-    # A late physics step leaves a gap in the records; a pulse first seen after one may have been
-    # reached anywhere in it, so its hold is timed from the end of the last on-time period (CI: a
-    # 112 ms stall hid the first 100 ms of a 160 ms hold at 1800 us).
-    period = float(np.median(np.diff([r["t"] for r in recs]))) if len(recs) > 1 else 0.0
     settled: list[float] = []
-    since, value, last_t = None, None, None
-    for r in recs:
+    since, value = None, None
+    for r in window(run, c):
         pulse = (r.get("servos") or [0] * (servo + 1))[servo]
         if value is None or abs(pulse - value) > 2:
-            lost = max(0.0, r["t"] - last_t - period) if last_t is not None else 0.0
-            since, value = r["t"] - lost, pulse
+            since, value = r["t"], pulse
         elif r["t"] - since >= hold and pulse and (not settled or abs(settled[-1] - pulse) > tol):
             settled.append(pulse)
-        last_t = r["t"]
     want = [float(v) for v in c.args.get("expect", [])]
     run.extra.setdefault("servos", {})[f"servo{servo}"] = settled  # two criteria share one label
     return edit_distance(settled, want, lambda a, b: abs(a - b) <= tol)
